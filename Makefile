@@ -1,0 +1,32 @@
+# make verify : the main job (creates .venv if missing, installs, runs the verification)
+# make test   : the test suite (same environment)
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.jetcub-installed
+OUT    ?= out
+
+.PHONY: install verify test bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+verify: $(STAMP)
+	$(BIN)/jetcub model info
+	$(BIN)/jetcub simulate hover --duration 2 --out $(OUT)
+	$(BIN)/jetcub simulate hover --duration 2 --joint-mode torque --out $(OUT)/torque
+
+test: $(STAMP)
+	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_plant.py
+	$(BIN)/python benchmarks/bench_model.py
+
+clean:
+	rm -rf $(VENV) $(OUT) fmus/build .pytest_cache

@@ -1,0 +1,97 @@
+"""Frames, names and the few SO(3) helpers the control laws use.
+
+Glossary (one convention for all of jetcub; DART's and pinocchio's conventions are converted at
+their wrapper boundaries and nowhere else):
+
+  I          inertial frame, z up (gravity is -9.81 m/s² along I_z).
+  B          base frame = the ``root_link`` of the robot.
+  G[I]       frame at the centre of mass (CoM) with the orientation of I.
+  G[B]       frame at the CoM with the orientation of B.
+  k          frame of the k-th jet (link ``jet_<name>``); its thrust axis a_k is fixed in it.
+
+  I_R_B      rotation matrix ^I R_B (maps B coordinates to I coordinates).
+  I_p_B      position of B's origin in I [m];   I_v_B its time derivative [m/s].
+  I_omega_B  angular velocity of B w.r.t. I, in I coordinates [rad/s].
+  B_omega_B  the same angular velocity in B coordinates: B_omega_B = I_R_B.T @ I_omega_B.
+  I_p_G      CoM position [m].  I_v_G its velocity [m/s].
+  G_I_h      centroidal momentum ^{G[I]}h = (linear [kg m/s]; angular [kg m²/s]), about the CoM,
+             inertial axes (paper eq. 2).  G_B_h_w = I_R_B.T @ G_I_h[3:] is ^{G[B]}h_ω (eq. 14).
+  G_I_Ilock  locked (composite) inertia ^{G[I]}I about the CoM, inertial axes [kg m²].
+  G_B_Ilock  ^{G[B]}I = I_R_B.T G_I_Ilock I_R_B: depends on the joint positions s only.
+  nu         robot velocity ν = (I_v_B, I_omega_B, ds) ∈ R^{6+n}: the paper's "mixed" velocity.
+  s, ds      joint positions [rad] and velocities [rad/s], in CONTROLLED_JOINTS order.
+  T, dT      jet thrusts [N] and their rates [N/s], in jet order.
+
+Attitude angles (roll, pitch, yaw) are ZYX: I_R_B = Rz(yaw) Ry(pitch) Rx(roll).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def skew(x: np.ndarray) -> np.ndarray:
+    """S(x): the 3x3 matrix with S(x) y = x × y (paper, Notation 3)."""
+    return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
+
+
+def vee(S: np.ndarray) -> np.ndarray:
+    """(·)^∨, the inverse of :func:`skew` (paper, Notation 5); reads the skew part only."""
+    return 0.5 * np.array([S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1]])
+
+
+def skew_part(A: np.ndarray) -> np.ndarray:
+    """skew(A) = (A − Aᵀ)/2 (paper, Notation 4)."""
+    return 0.5 * (A - A.T)
+
+
+def rpy_to_R(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """I_R_B from ZYX angles [rad]: Rz(yaw) Ry(pitch) Rx(roll)."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+def R_to_rpy(R: np.ndarray) -> np.ndarray:
+    """ZYX angles (roll, pitch, yaw) [rad] of a rotation matrix; pitch in [-π/2, π/2]."""
+    pitch = np.arctan2(-R[2, 0], np.hypot(R[0, 0], R[1, 0]))
+    return np.array([np.arctan2(R[2, 1], R[2, 2]), pitch, np.arctan2(R[1, 0], R[0, 0])])
+
+
+def quat_xyzw_to_R(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a quaternion (x, y, z, w); the quaternion is normalised first."""
+    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def R_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w), w >= 0, of a rotation matrix (Shepperd's method)."""
+    t = np.trace(R)
+    if t > 0:
+        s = 2.0 * np.sqrt(1.0 + t)
+        q = np.array([(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s])
+    else:
+        i = int(np.argmax(np.diag(R)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
+        q = np.empty(4)
+        q[i] = 0.25 * s
+        q[j] = (R[j, i] + R[i, j]) / s
+        q[k] = (R[k, i] + R[i, k]) / s
+        q[3] = (R[k, j] - R[j, k]) / s
+    return q if q[3] >= 0 else -q
+
+
+def rotation_error_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    """Geodesic angle [rad] between two rotations: |log(R_aᵀ R_b)|."""
+    c = 0.5 * (np.trace(R_a.T @ R_b) - 1.0)
+    return float(np.arccos(np.clip(c, -1.0, 1.0)))

@@ -1,0 +1,167 @@
+"""The ``jetcub`` command line.
+
+Exit codes: 0 success / every check passed, 1 a check failed, 2 usage or configuration error.
+
+  jetcub model info [--robot FILE.toml] [--json]
+  jetcub simulate hover [--duration S] [--joint-mode ideal|torque] [--out DIR] [--robot FILE.toml]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+
+
+def _spec(args):
+    from .robot_model import RobotSpec, spec_from_toml
+
+    return spec_from_toml(args.robot) if args.robot else RobotSpec()
+
+
+def model_info(spec) -> dict:
+    """Mass, joints, jets and the home-posture trim, computed now from the generated URDF
+    (trim by DART's kinematics; the same residual recomputed with pinocchio's A(q))."""
+    from controller.model import RobotModel
+    from plant.dart_plant import JetPlant
+
+    from .robot_model import urdf_path
+
+    urdf = urdf_path(spec)
+    plant = JetPlant(urdf)
+    model = RobotModel(urdf)
+    trim = plant.trim()
+    k = model.evaluate(np.zeros(3), np.eye(3), model.home)
+    pin_residual = float(np.linalg.norm(k.A @ trim.T - model.gravity_wrench()))
+    jets = []
+    for jet_spec, jet, l in zip(spec.jets, plant.jets, k.I_l_jets):
+        jets.append({
+            "name": jet.name, "parent_frame": jet_spec.parent_frame, "link": jet.link,
+            "axis_jet_frame": jet.axis.tolist(), "axis_world_at_home": l.tolist(), "mass_kg": jet_spec.mass,
+            "T_min_N": jet.T_min, "T_max_N": jet.T_max, "rate_max_N_per_s": jet.rate_max,
+        })
+    return {
+        "urdf": str(urdf),
+        "mass_kg": plant.mass,
+        "mass_without_jets_kg": plant.mass - sum(j.mass for j in spec.jets),
+        "dart_bodies": plant.skel.getNumBodyNodes(),
+        "joints": [
+            {"name": n, "lower_rad": float(lo), "upper_rad": float(hi), "home_rad": float(h)}
+            for n, lo, hi, h in zip(plant.joint_names, plant.s_lower, plant.s_upper, plant.home)
+        ],
+        "jets": jets,
+        "home_trim": {
+            "T_N": trim.T.tolist(),
+            "T_share_of_max": (trim.T / np.array([j.T_max for j in plant.jets])).tolist(),
+            "residual_dart": trim.residual,
+            "residual_pinocchio": pin_residual,
+            "wrench_error": trim.wrench_error.tolist(),
+        },
+    }
+
+
+def _print_model_info(info: dict) -> None:
+    print(f"robot      iCub (icub-models iCubGazeboV2_5) with {len(info['jets'])} jets")
+    print(f"urdf       {info['urdf']}")
+    print(f"mass       {info['mass_kg']:.4f} kg  (robot {info['mass_without_jets_kg']:.4f} kg + jets)")
+    print(f"bodies     {info['dart_bodies']} in DART;  joints {len(info['joints'])} controlled")
+    print("\njoint               lower [rad]  upper [rad]  home [rad]")
+    for j in info["joints"]:
+        print(f"  {j['name']:<18}{j['lower_rad']:>10.4f}{j['upper_rad']:>13.4f}{j['home_rad']:>12.6f}")
+    print("\njet           parent frame       axis (jet frame)   world axis at home      mass [kg]  T_max [N]  |dT| [N/s]")
+    for j in info["jets"]:
+        ax = " ".join(f"{x:+.0f}" for x in j["axis_jet_frame"])
+        wa = " ".join(f"{x:+.3f}" for x in j["axis_world_at_home"])
+        print(f"  {j['name']:<12}{j['parent_frame']:<19}{ax:<19}{wa:<24}{j['mass_kg']:>6.2f}{j['T_max_N']:>11.1f}"
+              f"{j['rate_max_N_per_s']:>12.1f}")
+    t = info["home_trim"]
+    print("\nhome-posture trim (root_link level, at rest):  argmin |A(q) T - m g e3|, 0 <= T <= T_max")
+    for j, T, share in zip(info["jets"], t["T_N"], t["T_share_of_max"]):
+        print(f"  T[{j['name']:<10}] = {T:9.4f} N  ({100 * share:5.1f} % of T_max)")
+    print(f"  residual |A T - m g e3| = {t['residual_dart']:.3e}  (DART)   {t['residual_pinocchio']:.3e}  (pinocchio)")
+
+
+def simulate_hover(spec, duration: float, joint_mode: str) -> dict:
+    """Open loop: trim thrusts at the home posture, joints held, no controller."""
+    from plant.dart_plant import JetPlant, PlantConfig
+
+    from .robot_model import urdf_path
+
+    plant = JetPlant(urdf_path(spec), PlantConfig(joint_mode=joint_mode))
+    trim = plant.trim(I_p_B=np.array([0.0, 0.0, 5.0]))
+    c0 = plant.com().copy()
+    n = int(round(duration / plant.config.dt))
+    t0 = time.perf_counter()
+    plant.advance(np.zeros(plant.m), np.zeros(plant.n), n)
+    wall = time.perf_counter() - t0
+    st = plant.state()
+    drift = float(np.linalg.norm(plant.com() - c0))
+    return {
+        "scenario": "hover (open loop, trim thrusts, joints held)", "joint_mode": joint_mode,
+        "duration_s": n * plant.config.dt, "trim_T_N": trim.T.tolist(), "trim_residual": trim.residual,
+        "com_drift_m": drift, "final_I_p_B": st.I_p_B.tolist(), "real_time_factor": n * plant.config.dt / wall,
+        "passed": drift < 1e-3,
+    }
+
+
+def _write_json(path: Path, obj: dict) -> None:
+    from .robot_model import atomic_write_text
+
+    atomic_write_text(path, json.dumps(obj, indent=2) + "\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="jetcub", description="Co-simulation and verification of the jet-powered iCub's flight controller.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    model = sub.add_parser("model", help="the robot model").add_subparsers(dest="action", required=True)
+    info = model.add_parser("info", help="mass, joints, jets and the home-posture trim")
+    info.add_argument("--robot", metavar="FILE.toml", help="override jets/home posture (see verification/robot_model.py)")
+    info.add_argument("--json", action="store_true", help="print JSON instead of tables")
+
+    sim = sub.add_parser("simulate", help="simulate a scenario")
+    sim.add_argument("scenario", choices=["hover"], help="scenario name")
+    sim.add_argument("--duration", type=float, default=2.0, help="simulated time [s] (default 2)")
+    sim.add_argument("--joint-mode", choices=["ideal", "torque"], default="ideal")
+    sim.add_argument("--robot", metavar="FILE.toml")
+    sim.add_argument("--out", metavar="DIR", help="write DIR/<scenario>.json")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        spec = _spec(args)
+        if args.command == "model":
+            info = model_info(spec)
+            if args.json:
+                print(json.dumps(info, indent=2))
+            else:
+                _print_model_info(info)
+            return EXIT_OK
+        if args.command == "simulate":
+            if not np.isfinite(args.duration) or args.duration <= 0:
+                raise ValueError(f"--duration = {args.duration!r}; expected a positive number of seconds")
+            result = simulate_hover(spec, args.duration, args.joint_mode)
+            print(f"hover ({args.joint_mode}): {result['duration_s']:.3f} s simulated, CoM drift "
+                  f"{1e3 * result['com_drift_m']:.4f} mm (bound 1 mm), real-time factor {result['real_time_factor']:.1f}x"
+                  f"  -> {'PASS' if result['passed'] else 'FAIL'}")
+            if args.out:
+                out = Path(args.out)
+                _write_json(out / f"{args.scenario}.json", result)
+                print(f"wrote {out / (args.scenario + '.json')}")
+            return EXIT_OK if result["passed"] else EXIT_FAIL
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"jetcub: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,431 @@
+"""The robot description: iCub (``iCubGazeboV2_5`` from icub-models) with four jet engines.
+
+This module is the single source of the robot. It turns the icub-models URDF plus a list of
+:class:`JetSpec` into ONE generated URDF file that both engines load (DART in ``plant/``,
+pinocchio in ``controller/``). Nothing else describes the robot: jets and the home posture
+travel inside that file, in a ``<jetcub>`` extension element that URDF parsers ignore::
+
+    <jetcub version="1">
+      <jet name="left_arm" link="jet_left_arm" axis="-1 0 0" T_min="0" T_max="130" rate_max="100"/>
+      ...
+      <home joint="torso_pitch" position="0.0"/>
+      ...
+    </jetcub>
+
+Generation steps (deterministic, cached by a hash of every input):
+
+1. neck (3) and wrist pitch/yaw (4) become fixed joints at 0 (25 controlled joints remain);
+2. every ``<visual>``, ``<collision>``, ``<gazebo>``, ``<sensor>`` and joint ``<dynamics>``
+   (damping, friction) tag is stripped;
+3. massless leaf links are removed, except the frames in :data:`KEPT_FRAMES`;
+4. each jet becomes a fixed link ``jet_<name>`` with the turbine's mass and a solid-cylinder
+   inertia about its thrust axis. Its frame is the jet's parent frame composed with
+   ``JetSpec.xyz``/``JetSpec.rpy``; when the parent frame is a massless frame (e.g.
+   ``l_hand_dh_frame``) the jet link hangs from that frame's massive ancestor with the
+   composed pose, so the massless frame itself need not be kept.
+
+Units: metres, radians, kilograms, newtons, seconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import tempfile
+import tomllib
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+SOURCE_MODEL = "iCubGazeboV2_5"
+
+#: Joints controlled by the flight controller, in the order used everywhere in jetcub
+#: (this is also the URDF/pinocchio/DART order of the generated model; both sides map by name).
+CONTROLLED_JOINTS: tuple[str, ...] = (
+    "torso_pitch", "torso_roll", "torso_yaw",
+    "l_shoulder_pitch", "l_shoulder_roll", "l_shoulder_yaw", "l_elbow", "l_wrist_prosup",
+    "r_shoulder_pitch", "r_shoulder_roll", "r_shoulder_yaw", "r_elbow", "r_wrist_prosup",
+    "l_hip_pitch", "l_hip_roll", "l_hip_yaw", "l_knee", "l_ankle_pitch", "l_ankle_roll",
+    "r_hip_pitch", "r_hip_roll", "r_hip_yaw", "r_knee", "r_ankle_pitch", "r_ankle_roll",
+)
+
+#: Revolute joints of the source model frozen at 0 (not used by the flight controller).
+FIXED_JOINTS: tuple[str, ...] = (
+    "neck_pitch", "neck_roll", "neck_yaw",
+    "l_wrist_pitch", "l_wrist_yaw", "r_wrist_pitch", "r_wrist_yaw",
+)
+
+#: Massless frames kept in the generated model (everything else massless and leaf goes).
+#: Empty: the soles are not used in flight, and a massless body makes DART warn of a
+#: "zero mass ... can cause segfault" at every load. Jets hang from massive links.
+KEPT_FRAMES: tuple[str, ...] = ()
+
+#: Home posture [rad] in which hover is feasible with root_link upright (roll = pitch = 0):
+#: arms forward and down so the hand jets point mostly downwards (thrust up), legs straight.
+#: Torso leaned 28° forward, upper arms slightly forward and out, elbows bent 23°, knees bent
+#: 11°. Found once by the least-squares search :func:`verification.trim_search.search_home`
+#: (trim residual of A(q) T = m g e3 with root_link level, rounded to 1e-6 rad: 7e-5 N;
+#: thrusts ~70 N per arm jet, ~126 N per foot jet; thrust axes' world z > 0.98).
+#: ``jetcub model info`` recomputes and prints the residual.
+HOME_POSTURE: dict[str, float] = {
+    "torso_pitch": 0.48556, "torso_roll": 0.0, "torso_yaw": 0.0,
+    "l_shoulder_pitch": -0.156114, "l_shoulder_roll": 0.208776, "l_shoulder_yaw": 0.0,
+    "l_elbow": 0.402129, "l_wrist_prosup": 0.0,
+    "r_shoulder_pitch": -0.156421, "r_shoulder_roll": 0.208904, "r_shoulder_yaw": 0.0,
+    "r_elbow": 0.401953, "r_wrist_prosup": 0.0,
+    "l_hip_pitch": 0.05085, "l_hip_roll": 0.0, "l_hip_yaw": 0.0,
+    "l_knee": -0.200645, "l_ankle_pitch": -0.081204, "l_ankle_roll": 0.0,
+    "r_hip_pitch": 0.050672, "r_hip_roll": 0.0, "r_hip_yaw": 0.0,
+    "r_knee": -0.200782, "r_ankle_pitch": -0.08102, "r_ankle_roll": 0.0,
+}
+
+
+@dataclass(frozen=True)
+class JetSpec:
+    """One jet engine rigidly mounted on the robot.
+
+    Fields (SI units):
+      name: identifier, unique among jets (``left_arm`` ...).
+      parent_frame: link or frame of the source URDF the jet is mounted on.
+      xyz: position of the jet frame in ``parent_frame`` [m].
+      rpy: orientation of the jet frame in ``parent_frame``, URDF roll-pitch-yaw [rad].
+      axis: unit direction, in the jet frame, of the thrust FORCE ON THE ROBOT.
+      mass: turbine mass [kg], > 0.
+      radius, length: solid-cylinder size used for the turbine's inertia [m], > 0.
+      T_min, T_max: thrust bounds [N], 0 <= T_min < T_max.
+      rate_max: bound on |dT/dt| [N/s], > 0.
+    """
+
+    name: str
+    parent_frame: str
+    axis: tuple[float, float, float]
+    mass: float
+    T_max: float
+    radius: float
+    length: float
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    T_min: float = 0.0
+    rate_max: float = 100.0
+
+    def __post_init__(self) -> None:
+        def bad(field_name: str, value: object, expected: str) -> ValueError:
+            return ValueError(f"JetSpec '{self.name}': field '{field_name}' = {value!r}; expected {expected}")
+
+        if not isinstance(self.name, str) or not self.name.isidentifier():
+            raise bad("name", self.name, "a non-empty identifier")
+        if not isinstance(self.parent_frame, str) or not self.parent_frame:
+            raise bad("parent_frame", self.parent_frame, "a frame name of the source URDF")
+        for fname in ("axis", "xyz", "rpy"):
+            v = getattr(self, fname)
+            try:
+                arr = np.asarray(v, dtype=float)
+            except (TypeError, ValueError):
+                raise bad(fname, v, "3 finite numbers") from None
+            if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+                raise bad(fname, v, "3 finite numbers")
+            object.__setattr__(self, fname, tuple(float(x) for x in arr))
+        if abs(np.linalg.norm(self.axis) - 1.0) > 1e-9:
+            raise bad("axis", self.axis, "a unit vector (norm 1)")
+        for fname in ("mass", "radius", "length", "T_max", "rate_max"):
+            v = getattr(self, fname)
+            if not _is_finite_number(v) or v <= 0:
+                raise bad(fname, v, "a finite number > 0")
+        if not _is_finite_number(self.T_min) or self.T_min < 0:
+            raise bad("T_min", self.T_min, "a finite number >= 0")
+        if self.T_max <= self.T_min:
+            raise bad("T_max", self.T_max, f"a value > T_min = {self.T_min}")
+
+    def inertia_jet_frame(self) -> np.ndarray:
+        """Solid-cylinder inertia about the turbine's CoM (jet frame origin), jet-frame axes [kg m²]."""
+        a = np.asarray(self.axis)
+        i_axial = 0.5 * self.mass * self.radius**2
+        i_trans = self.mass * (3 * self.radius**2 + self.length**2) / 12.0
+        return i_trans * (np.eye(3) - np.outer(a, a)) + i_axial * np.outer(a, a)
+
+
+def _is_finite_number(v: object) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+# JetCat P130-RX class on the arms (130 N, ~1.4 kg), P220-RXi on the feet (220 N, 1.91 kg).
+# Cylinder sizes from the manufacturers' outline drawings, rounded.
+DEFAULT_JETS: tuple[JetSpec, ...] = (
+    JetSpec("left_arm", "l_hand_dh_frame", (-1.0, 0.0, 0.0), mass=1.4, T_max=130.0, radius=0.055, length=0.30),
+    JetSpec("right_arm", "r_hand_dh_frame", (-1.0, 0.0, 0.0), mass=1.4, T_max=130.0, radius=0.055, length=0.30),
+    JetSpec("left_foot", "l_foot_dh_frame", (1.0, 0.0, 0.0), mass=1.91, T_max=220.0, radius=0.0625, length=0.35),
+    JetSpec("right_foot", "r_foot_dh_frame", (1.0, 0.0, 0.0), mass=1.91, T_max=220.0, radius=0.0625, length=0.35),
+)
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """Everything the generated URDF depends on.
+
+    Fields:
+      jets: the jets, in the order used everywhere (thrust vector T follows it).
+      home: home joint positions [rad] for all of :data:`CONTROLLED_JOINTS`.
+    """
+
+    jets: tuple[JetSpec, ...] = DEFAULT_JETS
+    home: tuple[tuple[str, float], ...] = field(default_factory=lambda: tuple(HOME_POSTURE.items()))
+
+    def __post_init__(self) -> None:
+        names = [j.name for j in self.jets]
+        if len(names) == 0:
+            raise ValueError("RobotSpec: field 'jets' is empty; expected at least one JetSpec")
+        if len(set(names)) != len(names):
+            raise ValueError(f"RobotSpec: field 'jets' has duplicate names {names}; expected unique names")
+        home = dict(self.home)
+        if set(home) != set(CONTROLLED_JOINTS):
+            missing = sorted(set(CONTROLLED_JOINTS) - set(home))
+            extra = sorted(set(home) - set(CONTROLLED_JOINTS))
+            raise ValueError(f"RobotSpec: field 'home' missing joints {missing}, unknown joints {extra}")
+        for k, v in home.items():
+            if not _is_finite_number(v):
+                raise ValueError(f"RobotSpec: field 'home' joint '{k}' = {v!r}; expected a finite number [rad]")
+
+    def home_vector(self) -> np.ndarray:
+        """Home joint positions s [rad], in :data:`CONTROLLED_JOINTS` order."""
+        home = dict(self.home)
+        return np.array([home[n] for n in CONTROLLED_JOINTS])
+
+    def digest(self) -> str:
+        payload = json.dumps([[dataclasses.asdict(j) for j in self.jets], sorted(self.home)], sort_keys=True)
+        return hashlib.sha256(payload.encode()).hexdigest()
+
+
+def spec_from_toml(path: str | os.PathLike) -> RobotSpec:
+    """Read a TOML file that overrides the defaults, e.g.::
+
+        [jets.left_arm]
+        T_max = 150.0
+        mass = 1.6
+        [home]
+        l_elbow = 0.6
+
+    Unknown jet names or fields raise ``ValueError`` naming them.
+    """
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML ({exc})") from None
+    unknown_sections = set(data) - {"jets", "home"}
+    if unknown_sections:
+        raise ValueError(f"{path}: unknown sections {sorted(unknown_sections)}; expected 'jets' and/or 'home'")
+    jets = {j.name: j for j in DEFAULT_JETS}
+    fields = {f.name for f in dataclasses.fields(JetSpec)} - {"name"}
+    for name, overrides in data.get("jets", {}).items():
+        if name not in jets:
+            raise ValueError(f"{path}: jets.{name}: unknown jet; expected one of {sorted(jets)}")
+        bad = set(overrides) - fields
+        if bad:
+            raise ValueError(f"{path}: jets.{name}: unknown fields {sorted(bad)}; expected some of {sorted(fields)}")
+        cleaned = {k: (tuple(v) if isinstance(v, list) else v) for k, v in overrides.items()}
+        jets[name] = dataclasses.replace(jets[name], **cleaned)
+    home = dict(HOME_POSTURE)
+    for k, v in data.get("home", {}).items():
+        if k not in home:
+            raise ValueError(f"{path}: home.{k}: unknown joint; expected one of the 25 controlled joints")
+        home[k] = v
+    return RobotSpec(jets=tuple(jets[j.name] for j in DEFAULT_JETS), home=tuple(home.items()))
+
+
+# ---------------------------------------------------------------------------------------------
+# URDF generation
+
+
+def _source_urdf() -> tuple[Path, str]:
+    import icub_models
+
+    path = Path(icub_models.get_model_file(SOURCE_MODEL))
+    version = getattr(icub_models, "__version__", "unknown")
+    return path, version
+
+
+def _rpy_to_R(rpy) -> np.ndarray:
+    """URDF fixed-axis roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+def _R_to_rpy(R: np.ndarray) -> tuple[float, float, float]:
+    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
+    if abs(math.cos(pitch)) < 1e-9:  # gimbal lock: put everything in yaw
+        return 0.0, pitch, math.atan2(-R[0, 1], R[1, 1])
+    return math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])
+
+
+def _origin(joint: ET.Element) -> np.ndarray:
+    """Homogeneous transform parent_X_child of a URDF joint's <origin>."""
+    o = joint.find("origin")
+    xyz = [float(x) for x in (o.get("xyz", "0 0 0") if o is not None else "0 0 0").split()]
+    rpy = [float(x) for x in (o.get("rpy", "0 0 0") if o is not None else "0 0 0").split()]
+    X = np.eye(4)
+    X[:3, :3] = _rpy_to_R(rpy)
+    X[:3, 3] = xyz
+    return X
+
+
+def _num(x) -> str:
+    """Shortest round-trip text of a number (``repr`` of a Python float, never ``np.float64(...)``)."""
+    return repr(float(x))
+
+
+def _fmt(v) -> str:
+    return " ".join(_num(x) for x in v)
+
+
+def generate_urdf_text(spec: RobotSpec, source_text: str) -> str:
+    """Return the generated URDF (a string) for ``spec`` from the source URDF text."""
+    root = ET.fromstring(source_text)
+    links = {l.get("name"): l for l in root.findall("link")}
+    joints = root.findall("joint")
+    parent_of = {j.find("child").get("link"): j for j in joints}
+    children: dict[str, list[str]] = {}
+    for j in joints:
+        children.setdefault(j.find("parent").get("link"), []).append(j.find("child").get("link"))
+
+    revolute = {j.get("name") for j in joints if j.get("type") in ("revolute", "continuous", "prismatic")}
+    expected = set(CONTROLLED_JOINTS) | set(FIXED_JOINTS)
+    if revolute != expected:
+        raise ValueError(f"source URDF {SOURCE_MODEL}: movable joints {sorted(revolute ^ expected)} differ from expected")
+
+    # Jets: resolve parent frames to (massive ancestor link, pose) before anything is removed.
+    def pose_in_massive_ancestor(frame: str) -> tuple[str, np.ndarray]:
+        if frame not in links:
+            raise ValueError(f"JetSpec: field 'parent_frame' = {frame!r}; expected a link/frame of {SOURCE_MODEL}")
+        X = np.eye(4)
+        while links[frame].find("inertial") is None:
+            j = parent_of[frame]
+            if j.get("type") != "fixed":
+                raise ValueError(f"JetSpec: parent_frame {frame!r} is massless and not rigidly attached")
+            X = _origin(j) @ X
+            frame = j.find("parent").get("link")
+        return frame, X
+
+    jet_mounts = []
+    for jet in spec.jets:
+        link, X = pose_in_massive_ancestor(jet.parent_frame)
+        X_jet = np.eye(4)
+        X_jet[:3, :3] = _rpy_to_R(jet.rpy)
+        X_jet[:3, 3] = jet.xyz
+        jet_mounts.append((jet, link, X @ X_jet))
+
+    # 1. freeze neck and wrist pitch/yaw at 0 (a revolute joint at 0 is its origin transform).
+    for j in joints:
+        if j.get("name") in FIXED_JOINTS:
+            j.set("type", "fixed")
+            for tag in ("axis", "limit", "dynamics", "safety_controller"):
+                for e in j.findall(tag):
+                    j.remove(e)
+
+    # 2. strip visuals, collisions, gazebo and sensor tags, and joint damping/friction
+    #    (DART would apply the URDF's joint damping, pinocchio ignores it; eq. (9) assumes none).
+    for j in joints:
+        for e in j.findall("dynamics"):
+            j.remove(e)
+    for e in list(root):
+        if e.tag in ("gazebo", "sensor", "transmission"):
+            root.remove(e)
+    for l in links.values():
+        for tag in ("visual", "collision"):
+            for e in l.findall(tag):
+                l.remove(e)
+
+    # 3. remove massless leaf links (iteratively), keeping KEPT_FRAMES.
+    changed = True
+    while changed:
+        changed = False
+        for name, l in list(links.items()):
+            if l.find("inertial") is None and not children.get(name) and name not in KEPT_FRAMES and name in parent_of:
+                j = parent_of.pop(name)
+                root.remove(l)
+                root.remove(j)
+                parent = j.find("parent").get("link")
+                children[parent].remove(name)
+                del links[name]
+                changed = True
+
+    # 4. jets as fixed links with mass and cylinder inertia; the <jetcub> extension.
+    ext = ET.SubElement(root, "jetcub", {"version": "1", "source": SOURCE_MODEL})
+    for jet, parent_link, X in jet_mounts:
+        name = f"jet_{jet.name}"
+        link = ET.SubElement(root, "link", {"name": name})
+        inertial = ET.SubElement(link, "inertial")
+        ET.SubElement(inertial, "origin", {"xyz": "0 0 0", "rpy": "0 0 0"})
+        ET.SubElement(inertial, "mass", {"value": _num(jet.mass)})
+        I = jet.inertia_jet_frame()
+        ET.SubElement(inertial, "inertia", {
+            "ixx": _num(I[0, 0]), "ixy": _num(I[0, 1]), "ixz": _num(I[0, 2]),
+            "iyy": _num(I[1, 1]), "iyz": _num(I[1, 2]), "izz": _num(I[2, 2]),
+        })
+        joint = ET.SubElement(root, "joint", {"name": f"{name}_fixed_joint", "type": "fixed"})
+        ET.SubElement(joint, "origin", {"xyz": _fmt(X[:3, 3]), "rpy": _fmt(_R_to_rpy(X[:3, :3]))})
+        ET.SubElement(joint, "parent", {"link": parent_link})
+        ET.SubElement(joint, "child", {"link": name})
+        ET.SubElement(ext, "jet", {
+            "name": jet.name, "link": name, "axis": _fmt(jet.axis),
+            "T_min": _num(jet.T_min), "T_max": _num(jet.T_max), "rate_max": _num(jet.rate_max),
+            "mass": _num(jet.mass), "parent_frame": jet.parent_frame,
+        })
+    home = dict(spec.home)
+    for jname in CONTROLLED_JOINTS:
+        ET.SubElement(ext, "home", {"joint": jname, "position": _num(home[jname])})
+
+    root.set("name", "icub_jets")
+    ET.indent(root)
+    return '<?xml version="1.0"?>\n<!-- generated by jetcub from icub-models ' + SOURCE_MODEL + \
+        '; do not edit -->\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def cache_dir() -> Path:
+    """Directory of generated files: ``$JETCUB_CACHE`` or the user cache (XDG) under ``jetcub``."""
+    env = os.environ.get("JETCUB_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "jetcub"
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder, then rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def urdf_path(spec: RobotSpec | None = None) -> Path:
+    """Path of the generated URDF for ``spec`` (default jets and home), generating it if needed.
+
+    The file name carries a hash of the source URDF, of this generator's source and of
+    ``spec``, so a changed input never reuses a stale file.
+    """
+    spec = spec or RobotSpec()
+    src, version = _source_urdf()
+    source_text = src.read_text()
+    generator = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()  # any edit here regenerates
+    key = hashlib.sha256(
+        "\n".join([generator, version, hashlib.sha256(source_text.encode()).hexdigest(), spec.digest()]).encode()
+    ).hexdigest()[:16]
+    out = cache_dir() / f"icub_jets_{key}.urdf"
+    if not out.exists():
+        atomic_write_text(out, generate_urdf_text(spec, source_text))
+    return out
