@@ -154,7 +154,7 @@ def _check_vector(name: str, v, size: int) -> np.ndarray:
     bad = ~np.isfinite(arr)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise ValueError(f"plant input '{name}': element {i} = {arr[i]!r}; expected finite numbers")
+        raise ValueError(f"plant input '{name}': element {i} = {float(arr[i])!r}; expected finite numbers")
     return arr
 
 
@@ -230,8 +230,8 @@ class JetPlant:
         out = (s < self.s_lower - 1e-12) | (s > self.s_upper + 1e-12)
         if out.any():
             i = int(np.flatnonzero(out)[0])
-            raise ValueError(f"plant input 's': joint '{self.joint_names[i]}' = {s[i]!r} rad; expected within "
-                             f"[{self.s_lower[i]!r}, {self.s_upper[i]!r}]")
+            raise ValueError(f"plant input 's': joint '{self.joint_names[i]}' = {float(s[i])!r} rad; expected within "
+                             f"[{float(self.s_lower[i])!r}, {float(self.s_upper[i])!r}]")
         I_v_B = np.zeros(3) if I_v_B is None else _check_vector("I_v_B", I_v_B, 3)
         I_omega_B = np.zeros(3) if I_omega_B is None else _check_vector("I_omega_B", I_omega_B, 3)
         ds = np.zeros(self.n) if ds is None else _check_vector("ds", ds, self.n)
@@ -239,8 +239,8 @@ class JetPlant:
         bad = (T < self._T_min) | (T > self._T_max)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise ValueError(f"plant input 'T': jet '{self.jets[i].name}' = {T[i]!r} N; expected within "
-                             f"[{self._T_min[i]!r}, {self._T_max[i]!r}]")
+            raise ValueError(f"plant input 'T': jet '{self.jets[i].name}' = {float(T[i])!r} N; expected within "
+                             f"[{float(self._T_min[i])!r}, {float(self._T_max[i])!r}]")
         pos = np.empty(6 + self.n)
         pos[:3] = _log_so3(I_R_B)
         pos[3:6] = I_p_B

@@ -1,0 +1,277 @@
+"""Plant-only speed of the DART simulation (no controller), 1 ms physics steps.
+
+What is measured, for each joint mode ("ideal" = DART VELOCITY actuators, "torque" = eq. (9)):
+
+* ``advance(u1, u2, 10)`` x 200 calls = 2000 physics steps = 2 s simulated, the call pattern of a
+  100 Hz controller. Reported: real-time factor (simulated s / wall s) and microseconds per
+  physics step.
+* ``advance(u1, u2, 1)`` x 1000 calls (1 s simulated), each call timed on its own: the latency
+  of one physics step including the per-call Python overhead (input checks etc.).
+
+Inputs: u1 = 0 (thrusts held at the hover trim), u2 = 0.05 sin(arange(n)) rad/s with its sign
+flipped every 0.5 s simulated, so the joints move but stay away from their limits. Every repeat
+starts from the same trimmed state (home posture, I_p_B = (0, 0, 5) m); the setup is not timed.
+One untimed warm-up run precedes the repeats, which alternate between the two modes (so a
+slow phase of a noisy machine hits both); the garbage collector is off while timing.
+Timer: time.perf_counter. Statistics over repeats: median and min (min = least disturbed run).
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/bench_plant.py [--repeats 5] [--json out/bench_plant.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import gc
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+from plant.dart_plant import JetPlant, PlantConfig  # noqa: E402
+from verification.robot_model import urdf_path  # noqa: E402
+
+MODES = ("ideal", "torque")
+START = np.array([0.0, 0.0, 5.0])  # I_p_B of the trimmed start state [m]
+CALLS_10 = 200  # advance(..., 10) calls per run -> 2000 steps
+STEPS_PER_CALL = 10
+CALLS_1 = 1000  # advance(..., 1) calls per run -> 1000 steps
+FLIP_S = 0.5  # sign flip period of u2 [s simulated]
+
+
+# --- shared helpers (kept local: the benchmarks are stand-alone scripts) -------------------------
+def _version(module: str, dist: str) -> str | None:
+    mod = sys.modules.get(module)
+    v = getattr(mod, "__version__", None) if mod is not None else None
+    if v is None:
+        try:
+            from importlib.metadata import version
+
+            v = version(dist)
+        except Exception:
+            return None
+    return str(v)
+
+
+def _cpu_model() -> str | None:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return None
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+                             capture_output=True, text=True, timeout=5)
+        if out.returncode != 0:
+            return None
+        return out.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def machine_info() -> dict:
+    return {
+        "processor": platform.processor() or platform.machine(),
+        "machine": platform.machine(),
+        "cpu_model": _cpu_model(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": _version("numpy", "numpy"),
+        "dartpy": _version("dartpy", "dartpy"),
+        "pinocchio": _version("pinocchio", "pin"),
+        "platform": platform.platform(),
+    }
+
+
+def machine_line(info: dict) -> str:
+    cpu = info["processor"] + (f" ({info['cpu_model']})" if info["cpu_model"] else "")
+    return (f"machine: {cpu}, {info['cpu_count']} CPUs, python {info['python']}, numpy {info['numpy']}, "
+            f"dartpy {info['dartpy']}, pinocchio {info['pinocchio']}")
+
+
+def write_json_atomic(path: str, payload: dict) -> None:
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = str(target) + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(payload, f, indent=2)
+        f.write("\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, target)
+
+
+# --- the measurements -------------------------------------------------------------------------
+def _check_finite(plant: JetPlant, what: str) -> None:
+    st = plant.state()
+    if not all(np.all(np.isfinite(x)) for x in (st.I_p_B, st.I_R_B, st.s, st.nu, st.T)):
+        raise RuntimeError(f"{what}: the plant state is not finite; the timing would be meaningless")
+
+
+def run_batched(plant: JetPlant, u1: np.ndarray, u2p: np.ndarray, u2n: np.ndarray) -> float:
+    """Wall time [s] of 200 x advance(..., 10) from the trim state."""
+    plant.trim(I_p_B=START)
+    flip = round(FLIP_S / (plant.config.dt * STEPS_PER_CALL))  # calls per half period
+    inputs = [u2p if (i // flip) % 2 == 0 else u2n for i in range(CALLS_10)]
+    advance = plant.advance
+    gc.disable()
+    try:
+        t0 = time.perf_counter()
+        for u2 in inputs:
+            advance(u1, u2, STEPS_PER_CALL)
+        wall = time.perf_counter() - t0
+    finally:
+        gc.enable()
+    _check_finite(plant, "advance(..., 10)")
+    return wall
+
+
+def run_single(plant: JetPlant, u1: np.ndarray, u2p: np.ndarray, u2n: np.ndarray) -> np.ndarray:
+    """Per-call wall times [s] of 1000 x advance(..., 1) from the trim state."""
+    plant.trim(I_p_B=START)
+    flip = round(FLIP_S / plant.config.dt)
+    inputs = [u2p if (i // flip) % 2 == 0 else u2n for i in range(CALLS_1)]
+    times = np.empty(CALLS_1)
+    advance, clock = plant.advance, time.perf_counter
+    gc.disable()
+    try:
+        for i, u2 in enumerate(inputs):
+            t0 = clock()
+            advance(u1, u2, 1)
+            times[i] = clock() - t0
+    finally:
+        gc.enable()
+    _check_finite(plant, "advance(..., 1)")
+    return times
+
+
+def bench_modes(urdf: Path, repeats: int) -> tuple[dict, int]:
+    """Both modes, repeats interleaved round-robin so a slow phase of the machine hits both."""
+    plants = {mode: JetPlant(urdf, PlantConfig(joint_mode=mode)) for mode in MODES}
+    inputs = {}
+    for mode, plant in plants.items():
+        u2p = 0.05 * np.sin(np.arange(plant.n))
+        inputs[mode] = (np.zeros(plant.m), u2p, -u2p)
+        # warm-up (untimed): one full run of each pattern
+        run_batched(plant, *inputs[mode])
+        run_single(plant, *inputs[mode])
+    walls = {mode: [] for mode in MODES}
+    singles = {mode: [] for mode in MODES}
+    for _ in range(repeats):
+        for mode in MODES:
+            walls[mode].append(run_batched(plants[mode], *inputs[mode]))
+    for _ in range(repeats):
+        for mode in MODES:
+            singles[mode].append(run_single(plants[mode], *inputs[mode]))
+    results = {mode: summarize(mode, plants[mode].config.dt, walls[mode], singles[mode]) for mode in MODES}
+    return results, plants[MODES[0]].skel.getNumBodyNodes()
+
+
+def summarize(mode: str, dt: float, walls: list[float], singles: list[np.ndarray]) -> dict:
+    sim_s = CALLS_10 * STEPS_PER_CALL * dt
+    steps = CALLS_10 * STEPS_PER_CALL
+    per_call_means = [float(t.mean()) for t in singles]
+    all_single = np.concatenate(singles)
+    return {
+        "joint_mode": mode,
+        "batched": {
+            "calls": CALLS_10, "steps_per_call": STEPS_PER_CALL, "simulated_s": sim_s,
+            "wall_s": walls,
+            "rtf_median": sim_s / statistics.median(walls),
+            "rtf_best": sim_s / min(walls),
+            "us_per_step_median": statistics.median(walls) / steps * 1e6,
+            "us_per_step_min": min(walls) / steps * 1e6,
+        },
+        "single_step": {
+            "calls": CALLS_1,
+            "mean_us_per_repeat": [m * 1e6 for m in per_call_means],
+            "us_per_call_median_of_means": statistics.median(per_call_means) * 1e6,
+            "us_per_call_min_of_means": min(per_call_means) * 1e6,
+            "us_per_call_median": float(np.median(all_single)) * 1e6,
+            "us_per_call_p99": float(np.percentile(all_single, 99)) * 1e6,
+            "us_per_call_min": float(all_single.min()) * 1e6,
+            "rtf_median": dt / statistics.median(per_call_means),
+        },
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5, help="timed repeats per measurement (default 5)")
+    ap.add_argument("--json", metavar="FILE", help="also write the results to FILE (JSON, atomic)")
+    args = ap.parse_args(argv)
+    if args.repeats < 1:
+        ap.error(f"--repeats = {args.repeats}; expected an integer >= 1")
+
+    t_start = time.perf_counter()
+    urdf = urdf_path()
+    results, n_bodies = bench_modes(urdf, args.repeats)
+    probe = JetPlant(urdf, PlantConfig())
+    dims = {"n_joints": probe.n, "m_jets": probe.m, "dt_s": probe.config.dt,
+            "dart_body_nodes": n_bodies, "dart_dofs": probe.skel.getNumDofs()}
+    # numpy/dartpy are imported now, so the versions are the ones actually used
+    info = machine_info()
+
+    print("bench_plant: DART plant only, dt = 1 ms, "
+          f"{args.repeats} repeats after 1 warm-up (median / min over repeats)")
+    print(machine_line(info))
+    print(f"model: {dims['dart_body_nodes']} DART body nodes, {dims['dart_dofs']} dofs "
+          f"({dims['n_joints']} joints + 6 base), {dims['m_jets']} jets; urdf {urdf.name}")
+    print()
+    print(f"advance(u1, u2, {STEPS_PER_CALL}) x {CALLS_10} = {CALLS_10 * STEPS_PER_CALL} steps = 2 s simulated")
+    print(f"  {'mode':<7} {'RTF med':>9} {'RTF best':>9} {'us/step med':>12} {'us/step min':>12}")
+    for mode in MODES:
+        b = results[mode]["batched"]
+        print(f"  {mode:<7} {b['rtf_median']:>9.1f} {b['rtf_best']:>9.1f} "
+              f"{b['us_per_step_median']:>12.1f} {b['us_per_step_min']:>12.1f}")
+    print()
+    print(f"advance(u1, u2, 1) x {CALLS_1}, latency per call (= one physics step)")
+    print(f"  {'mode':<7} {'RTF med':>9} {'mean med':>9} {'mean min':>9} {'call med':>9} {'call p99':>9}"
+          f" {'call min':>9}   [us]")
+    for mode in MODES:
+        s = results[mode]["single_step"]
+        print(f"  {mode:<7} {s['rtf_median']:>9.1f} {s['us_per_call_median_of_means']:>9.1f} "
+              f"{s['us_per_call_min_of_means']:>9.1f} {s['us_per_call_median']:>9.1f} "
+              f"{s['us_per_call_p99']:>9.1f} {s['us_per_call_min']:>9.1f}")
+    total = time.perf_counter() - t_start
+    print()
+    print("  RTF med = 1 ms / mean med; mean med/min: median/min over repeats of the mean time per call;")
+    print(f"  call med/p99/min: over all {args.repeats * CALLS_1} individually timed calls")
+    print(f"total benchmark time: {total:.1f} s")
+
+    if args.json:
+        payload = {
+            "benchmark": "bench_plant",
+            "timestamp_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "git_commit": _git_commit(),
+            "machine": info,
+            "config": {"repeats": args.repeats, "warmup_runs": 1, "start_I_p_B": START.tolist(),
+                       "u1": "zeros", "u2": "0.05*sin(arange(n)) rad/s, sign flipped every 0.5 s",
+                       "timer": "time.perf_counter", **dims},
+            "results": results,
+            "total_wall_s": total,
+        }
+        write_json_atomic(args.json, payload)
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,39 @@
+"""The jetcub CLI (foundation part): model info and the open-loop hover."""
+
+from __future__ import annotations
+
+import json
+
+from verification.cli import main
+
+
+def test_model_info_json(capsys):
+    assert main(["model", "info", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert 39.0 < info["mass_kg"] < 41.0 and len(info["joints"]) == 25 and len(info["jets"]) == 4
+    t = info["home_trim"]
+    assert t["residual_dart"] < 1e-3 and abs(t["residual_dart"] - t["residual_pinocchio"]) < 1e-9
+    assert all(0 < share < 1 for share in t["T_share_of_max"])
+
+
+def test_model_info_table(capsys):
+    assert main(["model", "info"]) == 0
+    out = capsys.readouterr().out
+    for word in ("mass", "left_arm", "l_hand_dh_frame", "T_max", "residual"):
+        assert word in out
+
+
+def test_simulate_hover_writes_result(tmp_path, capsys):
+    assert main(["simulate", "hover", "--duration", "0.5", "--out", str(tmp_path)]) == 0
+    result = json.loads((tmp_path / "hover.json").read_text())
+    assert result["passed"] and result["com_drift_m"] < 1e-3
+    assert [p.name for p in tmp_path.iterdir()] == ["hover.json"]  # no temporary left behind
+
+
+def test_usage_errors_exit_2(tmp_path, capsys):
+    assert main(["simulate", "hover", "--duration", "-1"]) == 2
+    assert "--duration" in capsys.readouterr().err
+    bad = tmp_path / "r.toml"
+    bad.write_text("[jets.left_arm]\nmass = -2.0\n")
+    assert main(["model", "info", "--robot", str(bad)]) == 2
+    assert "field 'mass' = -2.0" in capsys.readouterr().err
