@@ -232,9 +232,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {'call':<{w}} {'median':>9} {'p99':>9} {'min':>9} {'mean':>9}   [us per call]")
     for key, label, _fn, _a in cases:
         if key == "pin.ccrba":
-            print(f"  {'-- raw pinocchio, for reference --':<{w}}")
+            print("  -- raw pinocchio, for reference --")
         if key == "timer_overhead":
-            print(f"  {'--':<{w}}")
+            print("  --")
         r = results[key]
         print(f"  {label:<{w}} {r['median_us']:>9.2f} {r['p99_us']:>9.2f} {r['min_us']:>9.2f} {r['mean_us']:>9.2f}")
     print()
