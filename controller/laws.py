@@ -1,0 +1,321 @@
+"""The two flight controllers of the paper, as one class with explicit state.
+
+- ``momentum-based`` (Sec. II C–D, the baseline): eqs. (4)–(7) with the orientation correction
+  (10) replacing the angular part of the momentum-error integral.
+- ``task-based`` (Sec. III, the contribution): eqs. (12)–(20), Lemma 1's law (18).
+
+Both return thrust rates u1 = dT*/dt [N/s] and joint velocities u2 = ds*/dt [rad/s] from the QP
+(7). The controller state (integral of the linear momentum error, ^{G[B]}I_0, the previous QP
+solution for the safe input) is an explicit :class:`ControllerState` passed in and returned.
+
+Implemented equations where the paper leaves a choice (see ``ControllerParams``):
+  (18a) ḧ* = ḧ^d − (1 + c0 I_0⁻¹) h̃̇ − c1 P h̃ − skv̇ − c0 I_0⁻¹ skv,
+        P = I_0⁻¹ (``c1_inertia="I0"``, what the proof of Lemma 1 needs) or ^{G[B]}I⁻¹ ("paper").
+  h̃̇ is computed without accelerations: ^{G[B]}ḣ_ω = Rᵀ [0 1] A T − S(ω) ^{G[B]}h_ω.
+  Mapping: ``exact`` ^{G[I]}ḧ* = R(ḧ* + 2 S(ω) ḣ_B + S(ω̇) h_B + S(ω)² h_B), ω̇ = I_0⁻¹ ḣ_B;
+           ``paper`` ^{G[I]}ḧ* = R ḧ*.
+  Momentum-based: desired angular momentum h_d,ω = 0 (Sec. II D assumes R_d constant).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .frames import skew, skew_part, vee
+from .model import Kinematics, RobotModel
+from .params import ControllerParams
+from .qp import DenseQP
+
+QP_OK, QP_FAILED = 0, 1
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the controller reads (paper convention, SI): I_p_B [m], I_R_B, I_v_B [m/s],
+    I_omega_B [rad/s] (inertial axes), s [rad], ds [rad/s] (CONTROLLED order), T [N]."""
+
+    I_p_B: np.ndarray
+    I_R_B: np.ndarray
+    I_v_B: np.ndarray
+    I_omega_B: np.ndarray
+    s: np.ndarray
+    ds: np.ndarray
+    T: np.ndarray
+
+    @property
+    def nu(self) -> np.ndarray:
+        return np.concatenate([self.I_v_B, self.I_omega_B, self.ds])
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """Integrator state. I_lin: ∫ h̃_l dt [kg m] (eq. 4a/19a); G_B_I0: ^{G[B]}I_0 [kg m²] (eq. 15),
+    frozen at the first step (None before it); u_prev: last QP solution (u1, u2) for the safe input."""
+
+    I_lin: np.ndarray
+    G_B_I0: np.ndarray | None
+    u_prev: np.ndarray
+    steps: int = 0
+
+
+@dataclass(frozen=True)
+class RefPoint:
+    """The reference at one instant (see controller/references.py): CoM position, velocity,
+    acceleration, jerk (I) and R_d with ω_d, ω̇_d, ω̈_d in the desired body frame."""
+
+    I_p_G: np.ndarray
+    I_v_G: np.ndarray
+    I_a_G: np.ndarray
+    I_j_G: np.ndarray
+    I_R_d: np.ndarray
+    omega_d: np.ndarray
+    omega_d_dot: np.ndarray
+    omega_d_ddot: np.ndarray
+
+
+@dataclass(frozen=True)
+class Diagnostics:
+    """Per-step evidence. Units SI; NaN where a quantity does not apply to the controller kind.
+
+    qp_status (0 ok, 1 failed -> safe input), qp_status_text, qp_iterations, qp_solve_time_s;
+    residual: |σ̄ + A u1 + B̄ u3| (task) or |σ + A u1 + B u2| (momentum) at the applied input;
+    sv_A_B: singular values of [A B̄] (or [A B]), descending; sv_Jw: of J̄_ω^s (3);
+    V, V1, V2, V3, Vdot (eq. 22 with measured ω̃), Vdot_closed (eq. 23), h_tilde_w, h_tilde_w_dot,
+    skv (3 each, G[B]); eq15_residual |^{G[B]}h_ω − I_0 ^Bω_B|; inertia_drift |^{G[B]}I − I_0|_F;
+    Vm (momentum-based Lyapunov function); u_bounds_active: any bound within 1e-6 of active;
+    com_error: I_p_G − I_p_G^d [m].
+    """
+
+    qp_status: int
+    qp_status_text: str
+    qp_iterations: int
+    qp_solve_time_s: float
+    residual: float
+    sv_A_B: np.ndarray
+    sv_Jw: np.ndarray
+    V: float
+    V1: float
+    V2: float
+    V3: float
+    Vdot: float
+    Vdot_closed: float
+    h_tilde_w: np.ndarray
+    h_tilde_w_dot: np.ndarray
+    skv: np.ndarray
+    eq15_residual: float
+    inertia_drift: float
+    Vm: float
+    u_bounds_active: bool
+    com_error: np.ndarray
+
+
+def damped_pinv(J: np.ndarray, eps: float) -> np.ndarray:
+    """J†: Moore–Penrose pseudo-inverse (eps = 0) or Jᵀ(JJᵀ + eps² 1)⁻¹, for a wide J."""
+    if eps == 0.0:
+        return np.linalg.pinv(J)
+    return J.T @ np.linalg.inv(J @ J.T + eps**2 * np.eye(J.shape[0]))
+
+
+class FlightController:
+    """One controller instance: model, parameters and the OSQP problem (set up once)."""
+
+    def __init__(self, model: RobotModel, params: ControllerParams):
+        self.model, self.params = model, params
+        n, m = model.n, model.m
+        if params.K_P_postural.shape != (n,):
+            raise ValueError(f"ControllerParams: field 'K_P_postural' has {params.K_P_postural.size} entries; "
+                             f"expected {n} (one per controlled joint)")
+        self.s_r = model.home.copy() if params.s_r is None else params.s_r
+        self.T_min = np.array([j.T_min for j in model.jets])
+        self.T_max = np.array([j.T_max for j in model.jets])
+        self._K_tilde = params.K_tilde
+        nx = m + n
+        mask = np.zeros((nx, nx), dtype=bool)
+        mask[:m, :m] = np.eye(m, dtype=bool)
+        if params.kind == "task-based":
+            mask[m:, m:] = True  # rows of N_ω^s (dense)
+        else:
+            mask[m:, m:] = np.eye(n, dtype=bool)
+        self.qp = DenseQP(nx, mask, params.qp_eps, params.qp_max_iter)
+
+    def initial_state(self) -> ControllerState:
+        return ControllerState(I_lin=np.zeros(3), G_B_I0=None, u_prev=np.zeros(self.model.m + self.model.n))
+
+    # -------------------------------------------------------------------------------------
+    def _check(self, meas: Measurement) -> None:
+        n, m = self.model.n, self.model.m
+        for name, size in (("I_p_B", 3), ("I_v_B", 3), ("I_omega_B", 3), ("s", n), ("ds", n), ("T", m)):
+            v = np.asarray(getattr(meas, name), dtype=float)
+            if v.shape != (size,):
+                raise ValueError(f"controller measurement '{name}': shape {v.shape}; expected ({size},)")
+            if not np.all(np.isfinite(v)):
+                i = int(np.flatnonzero(~np.isfinite(v))[0])
+                raise ValueError(f"controller measurement '{name}': element {i} = {float(v[i])!r}; expected finite")
+        R = np.asarray(meas.I_R_B, dtype=float)
+        if R.shape != (3, 3) or not np.all(np.isfinite(R)) or np.abs(R.T @ R - np.eye(3)).max() > 1e-6:
+            raise ValueError("controller measurement 'I_R_B': expected a finite 3x3 rotation matrix")
+
+    def _bounds(self, meas: Measurement) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(7b) bounds; thrust-rate bounds shrink so T + u1 Δt stays in [T_min, T_max] and
+        joint-velocity bounds so s + u2 Δt stays inside the joint limits (minus a margin)."""
+        p, dt = self.params, self.params.period
+        lb1 = np.clip((self.T_min - meas.T) / dt, -p.u1_max, 0.0)
+        ub1 = np.clip((self.T_max - meas.T) / dt, 0.0, p.u1_max)
+        lo = self.model.s_lower + p.joint_limit_margin
+        hi = self.model.s_upper - p.joint_limit_margin
+        lb2 = np.clip((lo - meas.s) / dt, -p.u2_max, 0.0)
+        ub2 = np.clip((hi - meas.s) / dt, 0.0, p.u2_max)
+        return lb1, ub1, lb2, ub2
+
+    def step(self, state: ControllerState, meas: Measurement, ref: RefPoint) -> tuple[np.ndarray, np.ndarray, ControllerState, Diagnostics]:
+        """One control step: (u1 [N/s], u2 [rad/s], next state, diagnostics)."""
+        self._check(meas)
+        p, model = self.params, self.model
+        n, m = model.n, model.m
+        R = np.asarray(meas.I_R_B, dtype=float)
+        nu = meas.nu
+        T = np.asarray(meas.T, dtype=float)
+        k = model.evaluate(meas.I_p_B, R, meas.s, nu, T)
+        if state.G_B_I0 is None:
+            state = replace(state, G_B_I0=k.G_B_Ilock)  # (15) ^{G[B]}I_0 = ^{G[B]}I(t = 0)
+        mass, Kt = model.mass, self._K_tilde
+        v_B = nu[:6]
+        # desired momentum: linear from the CoM reference; angular zero (momentum-based)
+        h_d = np.concatenate([mass * ref.I_v_G, np.zeros(3)])
+        h_d_dot = np.concatenate([mass * ref.I_a_G, np.zeros(3)])
+        h_d_ddot = np.concatenate([mass * ref.I_j_G, np.zeros(3)])
+        h = k.G_I_h
+        h_t = h - h_d
+        # (2) ḣ = A T − m g e3 (no accelerations needed)
+        h_t_dot = k.A @ T - model.gravity_wrench() - h_d_dot
+        I_full = np.concatenate([state.I_lin, np.zeros(3)])
+        if p.kind == "momentum-based":
+            # (10) I_ω = ^{G[I]}I skew(I_R_B R_dᵀ)^∨
+            I_full[3:] = k.G_I_Ilock @ vee(skew_part(R @ ref.I_R_d.T))
+        # (5) σ = (Λ_b + K̃ J_h^B) v_B + (K_D + 1) h̃̇ + K_P I − ḧ_d − K̃ h_d,  B = Λ_s + K̃ J_h^s
+        sigma = (k.Lambda_b + Kt @ k.J_h_B) @ v_B + (p.K_D + np.eye(6)) @ h_t_dot + p.K_P @ I_full - h_d_ddot - Kt @ h_d
+        B = k.Lambda_s + Kt @ k.J_h_s
+        p_post = -p.K_P_postural * (meas.s - self.s_r)  # (6)
+        lb1, ub1, lb2, ub2 = self._bounds(meas)
+        Jbar = k.Jbar_w_s
+        sv_Jw = np.linalg.svd(Jbar, compute_uv=False)
+        lyap = dict(V=np.nan, V1=np.nan, V2=np.nan, V3=np.nan, Vdot=np.nan, Vdot_closed=np.nan,
+                    h_tilde_w=np.full(3, np.nan), h_tilde_w_dot=np.full(3, np.nan), skv=np.full(3, np.nan),
+                    eq15_residual=np.nan)
+        omega = R.T @ meas.I_omega_B
+        I0 = state.G_B_I0
+        drift = float(np.linalg.norm(k.G_B_Ilock - I0))
+
+        if p.kind == "momentum-based":
+            M_task = np.hstack([k.A, B])  # rows of σ + [A B] x
+            c_task = sigma
+            # cost: λ_m|σ + A u1 + B u2|² + λ_p|u2 − p|² + λ_s|u2|² + u1ᵀ W u1   (7)
+            H = 2.0 * p.lambda_m * M_task.T @ M_task
+            H[:m, :m] += 2.0 * p.W
+            H[m:, m:] += 2.0 * (p.lambda_p + p.lambda_s) * np.eye(n)
+            g = 2.0 * p.lambda_m * M_task.T @ c_task
+            g[m:] += -2.0 * p.lambda_p * p_post
+            C = np.eye(m + n)
+            l, u = np.concatenate([lb1, lb2]), np.concatenate([ub1, ub2])
+            to_u = lambda x: (x[:m], x[m:])  # noqa: E731
+        else:
+            Jpinv = damped_pinv(Jbar, p.pinv_damping)
+            N = np.eye(n) - Jpinv @ Jbar
+            G_B_I = k.G_B_Ilock
+            # (16) u2 = J̄† (I_0 − ^{G[B]}I) ^Bω_B + N u3
+            u2_bias = Jpinv @ ((I0 - G_B_I) @ omega)
+            lam_bias = k.Lambda_s @ u2_bias
+            gam_bias = Kt @ k.J_h_s @ u2_bias
+            # Lemma 1 quantities in G[B]
+            I0_inv = np.linalg.inv(I0)
+            h_B = R.T @ h[3:]
+            hdot_B = R.T @ (k.A[3:] @ T) - np.cross(omega, h_B)  # ^{G[B]}ḣ_ω (no accelerations)
+            hd = I0 @ ref.omega_d
+            hd_dot = I0 @ ref.omega_d_dot
+            hd_ddot = I0 @ ref.omega_d_ddot
+            ht = h_B - hd
+            ht_dot = hdot_B - hd_dot
+            E = ref.I_R_d.T @ R
+            skv = vee(skew_part(E))  # (18b)
+            E_dot = E @ skew(omega) - skew(ref.omega_d) @ E
+            skv_dot = vee(skew_part(E_dot))
+            P1 = I0_inv if p.c1_inertia == "I0" else np.linalg.inv(G_B_I)
+            # (18a)
+            hddot_star = hd_ddot - (np.eye(3) + p.c0 * I0_inv) @ ht_dot - p.c1 * P1 @ ht - skv_dot - p.c0 * I0_inv @ skv
+            if p.mapping == "exact":
+                omega_dot = I0_inv @ hdot_B
+                W_ = skew(omega)
+                hddot_I = R @ (hddot_star + 2 * W_ @ hdot_B + skew(omega_dot) @ h_B + W_ @ W_ @ h_B)
+            else:
+                hddot_I = R @ hddot_star  # Remark after (20)
+            # (20) σ̄, B̄
+            sigma_bar = np.concatenate([
+                (sigma + lam_bias + gam_bias)[:3],
+                (lam_bias + k.Lambda_b @ v_B)[3:] - hddot_I,
+            ])
+            B_bar = np.vstack([(k.Lambda_s @ N + Kt @ k.J_h_s @ N)[:3], (k.Lambda_s @ N)[3:]])
+            M_task = np.hstack([k.A, B_bar])
+            c_task = sigma_bar
+            # (7) over (u1, u3), with u2 = u2_bias + N u3 in the postural and regularisation terms
+            H = 2.0 * p.lambda_m * M_task.T @ M_task
+            H[:m, :m] += 2.0 * p.W
+            H[m:, m:] += 2.0 * (p.lambda_p + p.lambda_s) * N.T @ N + 2e-8 * np.eye(n)  # tiny: min-norm u3
+            g = 2.0 * p.lambda_m * M_task.T @ c_task
+            g[m:] += 2.0 * N.T @ ((p.lambda_p + p.lambda_s) * u2_bias - p.lambda_p * p_post)
+            C = np.zeros((m + n, m + n))
+            C[:m, :m] = np.eye(m)
+            C[m:, m:] = N
+            l = np.concatenate([lb1, lb2 - u2_bias])
+            u = np.concatenate([ub1, ub2 - u2_bias])
+            to_u = lambda x: (x[:m], u2_bias + N @ x[m:])  # noqa: E731
+            # Lemma 1's V (21) and V̇ (22)/(23)
+            a, b = ht_dot + skv, ht
+            c01 = p.c0 + p.c1
+            V1 = 0.5 * c01 * float(np.trace(np.eye(3) - E))
+            V2 = 0.5 * c01 * float(b @ I0_inv @ b)
+            V3 = 0.5 * float((a + b) @ (a + b))
+            ht_ddot = hddot_star - hd_ddot  # commanded (17c)
+            Vdot = c01 * float((omega - ref.omega_d) @ skv) + c01 * float(b @ I0_inv @ ht_dot) \
+                + float((a + b) @ (ht_ddot + ht_dot + skv_dot))
+            Vdot_closed = -p.c1 * float(b @ I0_inv @ b) - p.c0 * float(a @ I0_inv @ a)
+            lyap = dict(V=V1 + V2 + V3, V1=V1, V2=V2, V3=V3, Vdot=Vdot, Vdot_closed=Vdot_closed,
+                        h_tilde_w=ht, h_tilde_w_dot=ht_dot, skv=skv,
+                        eq15_residual=float(np.linalg.norm(h_B - I0 @ omega)))
+
+        res = self.qp.solve(H, g, C, l, u)
+        if res.ok:
+            x = res.x
+            u1, u2 = to_u(x)
+            qp_status = QP_OK
+        else:
+            # safe input: the previous (u1, u2) clipped to this step's bounds
+            u1 = np.clip(state.u_prev[:m], lb1, ub1)
+            u2 = np.clip(state.u_prev[m:], lb2, ub2)
+            x = None
+            qp_status = QP_FAILED
+        u1 = np.clip(u1, lb1, ub1)
+        u2 = np.clip(u2, lb2, ub2)
+        if p.kind == "momentum-based":
+            residual = float(np.linalg.norm(sigma + k.A @ u1 + B @ u2))
+        else:
+            u3 = x[m:] if x is not None else np.linalg.lstsq(N, u2 - u2_bias, rcond=None)[0]
+            residual = float(np.linalg.norm(sigma_bar + k.A @ u1 + B_bar @ u3))
+        sv_AB = np.linalg.svd(M_task, compute_uv=False)
+        lo_all, hi_all = np.concatenate([lb1, lb2]), np.concatenate([ub1, ub2])
+        u_all = np.concatenate([u1, u2])
+        active = bool(np.any(u_all <= lo_all + 1e-6) or np.any(u_all >= hi_all - 1e-6))
+        # Momentum-based Lyapunov function V_m = ½ Iᵀ K_P I + ½|h̃|² + ½ ξ̃ᵀ K_O ξ̃, ξ̃ = h̃̇ + K_D h̃ + K_P I
+        xi = h_t_dot + p.K_D @ h_t + p.K_P @ I_full
+        Vm = 0.5 * float(I_full @ p.K_P @ I_full + h_t @ h_t + xi @ p.K_O @ xi)
+        diag = Diagnostics(
+            qp_status=qp_status, qp_status_text=res.status, qp_iterations=res.iterations,
+            qp_solve_time_s=res.solve_time_s, residual=residual, sv_A_B=sv_AB, sv_Jw=sv_Jw,
+            inertia_drift=drift, Vm=Vm, u_bounds_active=active,
+            com_error=k.I_p_G - ref.I_p_G, **lyap,
+        )
+        # (4a)/(19a) İ_l = h̃_l, explicit Euler at the control rate
+        new_state = ControllerState(I_lin=state.I_lin + p.period * h_t[:3], G_B_I0=state.G_B_I0,
+                                    u_prev=np.concatenate([u1, u2]), steps=state.steps + 1)
+        return u1, u2, new_state, diag

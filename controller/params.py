@@ -1,0 +1,131 @@
+"""Controller parameters: one frozen dataclass, every field documented, checked on construction.
+
+Where the paper gives no value the default comes from the authors' reference implementation
+(RA-L 2018 momentum controller, MATLAB) as recorded in the project's design notes:
+K_P = blkdiag(5 1_3, 50 1_3), K_D = 2 sqrt(K_P), K_O = 10 1_6, postural gain
+0.1 diag(torso 10; arms [5 5 5 10 1]; legs 10), weights λ_m = 50, λ_p = 1, λ_s = 50, W = 0.01 1_4.
+From the paper (Sec. IV B): |u1| <= 100 N/s, |u2| <= 45 deg/s, 100 Hz, K_Pω = c2 1_3,
+stable ranges 20 < c2 < 60, 30 < c0 < 75, 30 < c1 < 75 (defaults are picked inside them).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+CONTROLLER_KINDS = ("task-based", "momentum-based")
+C1_INERTIA = ("I0", "paper")  # which inertia multiplies c1 in (18a)
+MAPPING = ("exact", "paper")  # ^{G[B]}ḧ* -> ^{G[I]}ḧ* (Remark after eq. 20)
+
+#: reference postural gain, CONTROLLED joint order: torso 3, left arm 5, right arm 5, legs 6+6
+_POSTURAL = 0.1 * np.array([10, 10, 10] + [5, 5, 5, 10, 1] * 2 + [10] * 12, dtype=float)
+
+
+def _spd(name: str, M: np.ndarray, size: int) -> np.ndarray:
+    M = np.asarray(M, dtype=float)
+    if M.shape != (size, size):
+        raise ValueError(f"ControllerParams: field '{name}' has shape {M.shape}; expected ({size}, {size})")
+    if not np.all(np.isfinite(M)):
+        raise ValueError(f"ControllerParams: field '{name}' has non-finite entries; expected a finite SPD matrix")
+    if np.abs(M - M.T).max() > 1e-12 * max(1.0, np.abs(M).max()):
+        raise ValueError(f"ControllerParams: field '{name}' is not symmetric; expected a symmetric positive definite matrix")
+    lam = float(np.linalg.eigvalsh(M).min())
+    if lam <= 0:
+        raise ValueError(f"ControllerParams: field '{name}' has min eigenvalue {lam:.3g}; expected > 0 (SPD)")
+    return M
+
+
+def _positive(name: str, v, allow_zero: bool = False) -> float:
+    ok = isinstance(v, (int, float, np.floating)) and not isinstance(v, bool) and math.isfinite(v)
+    if not ok or v < 0 or (v == 0 and not allow_zero):
+        raise ValueError(f"ControllerParams: field '{name}' = {v!r}; expected a finite number {'>=' if allow_zero else '>'} 0")
+    return float(v)
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerParams:
+    """All parameters of both flight controllers (SI units).
+
+    kind:          ``task-based`` (Sec. III) or ``momentum-based`` (Sec. II C–D).
+    period:        control period [s], (0, 0.1]; the paper runs at 100 Hz.
+    K_P_lin:       K_P linear block (3 diag) [1/s²]; K_Pl of eq. (19). Default 5.
+    c2:            K_Pω = c2 1_3, angular block of K_P of the momentum-based law [1/s²]. Default 50.
+    K_D:           6x6 SPD [1/s]; default 2 sqrt(K_P) with K_P = blkdiag(K_P_lin, c2 1_3).
+    K_O:           6x6 SPD [s]; eq. (5). Default 10 1_6.
+    K_P_postural:  diag of K_P^p (n,) [1/s], eq. (6), > 0.
+    s_r:           postural reference (n,) [rad], eq. (6); None = the robot's home posture.
+    lambda_p, lambda_m, lambda_s: weights of eq. (7) (postural, momentum task, joint velocity).
+    W:             4x4 SPD weight of u1 in eq. (7) [s²/N²]. Default 0.01 1_4.
+    u1_max:        |u1| bound [N/s] (paper 100).  u2_max: |u2| bound [rad/s] (paper 45 deg/s).
+    c0, c1:        gains of eq. (18a) [1/s], > 0. Defaults 50, 50.
+    c1_inertia:    ``I0`` (the proof's I_0⁻¹ in the c1 term) or ``paper`` (^{G[B]}I⁻¹ as printed).
+    mapping:       ``exact`` (with the rotation terms of B) or ``paper`` (^{G[I]}ḧ* = R ^{G[B]}ḧ*).
+    pinv_damping:  damping ε of (J̄_ω^s)† = J̄ᵀ(J̄J̄ᵀ + ε² 1_3)⁻¹ [kg m²/...]; 0 = exact pseudo-inverse.
+    joint_limit_margin: joints are kept this far inside their limits by the u2 bounds [rad].
+    qp_eps:        OSQP absolute and relative tolerance.  qp_max_iter: OSQP iteration cap.
+    """
+
+    kind: str = "task-based"
+    period: float = 0.01
+    K_P_lin: float = 5.0
+    c2: float = 50.0
+    K_D: np.ndarray | None = None
+    K_O: np.ndarray = field(default_factory=lambda: 10.0 * np.eye(6))
+    K_P_postural: np.ndarray = field(default_factory=lambda: _POSTURAL.copy())
+    s_r: np.ndarray | None = None
+    lambda_p: float = 1.0
+    lambda_m: float = 50.0
+    lambda_s: float = 50.0
+    W: np.ndarray = field(default_factory=lambda: 0.01 * np.eye(4))
+    u1_max: float = 100.0
+    u2_max: float = math.radians(45.0)
+    c0: float = 50.0
+    c1: float = 50.0
+    c1_inertia: str = "I0"
+    mapping: str = "exact"
+    pinv_damping: float = 0.0
+    joint_limit_margin: float = 0.02
+    qp_eps: float = 1e-7
+    qp_max_iter: int = 4000
+
+    def __post_init__(self) -> None:
+        if self.kind not in CONTROLLER_KINDS:
+            raise ValueError(f"ControllerParams: field 'kind' = {self.kind!r}; expected one of {CONTROLLER_KINDS}")
+        if self.c1_inertia not in C1_INERTIA:
+            raise ValueError(f"ControllerParams: field 'c1_inertia' = {self.c1_inertia!r}; expected one of {C1_INERTIA}")
+        if self.mapping not in MAPPING:
+            raise ValueError(f"ControllerParams: field 'mapping' = {self.mapping!r}; expected one of {MAPPING}")
+        p = _positive("period", self.period)
+        if p > 0.1:
+            raise ValueError(f"ControllerParams: field 'period' = {p!r}; expected a value in (0, 0.1] s")
+        for name in ("K_P_lin", "c2", "lambda_p", "lambda_m", "u1_max", "u2_max", "c0", "c1", "qp_eps"):
+            _positive(name, getattr(self, name))
+        for name in ("lambda_s", "pinv_damping", "joint_limit_margin"):
+            _positive(name, getattr(self, name), allow_zero=True)
+        if not isinstance(self.qp_max_iter, int) or self.qp_max_iter < 1:
+            raise ValueError(f"ControllerParams: field 'qp_max_iter' = {self.qp_max_iter!r}; expected an integer >= 1")
+        K_D = 2.0 * np.sqrt(self.K_P) if self.K_D is None else self.K_D
+        object.__setattr__(self, "K_D", _spd("K_D", K_D, 6))
+        object.__setattr__(self, "K_O", _spd("K_O", self.K_O, 6))
+        object.__setattr__(self, "W", _spd("W", self.W, 4))
+        kp = np.asarray(self.K_P_postural, dtype=float)
+        if kp.ndim != 1 or not np.all(np.isfinite(kp)) or np.any(kp <= 0):
+            raise ValueError(f"ControllerParams: field 'K_P_postural' = {kp!r}; expected a vector of finite numbers > 0")
+        object.__setattr__(self, "K_P_postural", kp)
+        if self.s_r is not None:
+            s_r = np.asarray(self.s_r, dtype=float)
+            if s_r.shape != kp.shape or not np.all(np.isfinite(s_r)):
+                raise ValueError(f"ControllerParams: field 's_r' has shape {s_r.shape}; expected {kp.shape} finite values [rad]")
+            object.__setattr__(self, "s_r", s_r)
+
+    @property
+    def K_P(self) -> np.ndarray:
+        """K_P = blkdiag(K_P_lin 1_3, c2 1_3) (6x6) [1/s²]."""
+        return np.diag([self.K_P_lin] * 3 + [self.c2] * 3)
+
+    @property
+    def K_tilde(self) -> np.ndarray:
+        """K̃ = K_P + K_D + K_O⁻¹ (eq. 5)."""
+        return self.K_P + self.K_D + np.linalg.inv(self.K_O)

@@ -1,0 +1,75 @@
+"""The QP (7), solved by OSQP: the only place OSQP is called.
+
+    minimise ½ xᵀ H x + gᵀ x   s.t.   l <= C x <= u
+
+H (dense, upper triangle kept) and C have a FIXED sparsity pattern chosen at construction
+(every entry of H's upper triangle; C's pattern given by a mask), so OSQP is set up once and
+then only updated and warm-started. A solver failure never raises: :meth:`DenseQP.solve`
+returns ``ok = False`` with OSQP's status and the caller applies its safe input.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+from scipy import sparse
+
+
+@dataclass(frozen=True)
+class QPResult:
+    """x: solution (or None); ok: solved to tolerance; status: OSQP status text;
+    iterations; solve_time_s: wall time of the OSQP call [s]."""
+
+    x: np.ndarray | None
+    ok: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+
+
+class DenseQP:
+    """An OSQP problem of fixed size and pattern, updated every control step."""
+
+    def __init__(self, n_var: int, C_mask: np.ndarray, eps: float, max_iter: int):
+        self.n = n_var
+        rows, cols = np.triu_indices(n_var)
+        order = np.lexsort((rows, cols))  # CSC: column-major
+        self._P_rows, self._P_cols = rows[order], cols[order]
+        P_indptr = np.searchsorted(self._P_cols, np.arange(n_var + 1))
+        self._P = sparse.csc_matrix((np.ones(rows.size), self._P_rows, P_indptr), shape=(n_var, n_var))
+        C_mask = np.asarray(C_mask, dtype=bool)
+        cr, cc = np.nonzero(C_mask)
+        order = np.lexsort((cr, cc))
+        self._C_rows, self._C_cols = cr[order], cc[order]
+        C_indptr = np.searchsorted(self._C_cols, np.arange(n_var + 1))
+        self._C = sparse.csc_matrix((np.ones(cr.size), self._C_rows, C_indptr), shape=C_mask.shape)
+        self.m = C_mask.shape[0]
+        self._eps, self._max_iter = eps, max_iter
+        self._solver = None
+
+    def solve(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, l: np.ndarray, u: np.ndarray) -> QPResult:
+        Px = H[self._P_rows, self._P_cols]
+        Cx = C[self._C_rows, self._C_cols]
+        t0 = time.perf_counter()
+        try:
+            if self._solver is None:
+                self._solver = osqp.OSQP()
+                P = self._P.copy()
+                P.data = Px
+                Cm = self._C.copy()
+                Cm.data = Cx
+                self._solver.setup(P, g, Cm, l, u, eps_abs=self._eps, eps_rel=self._eps, max_iter=self._max_iter,
+                                   polishing=False, verbose=False, warm_starting=True, adaptive_rho=True)
+            else:
+                self._solver.update(Px=Px, Ax=Cx, q=g, l=l, u=u)
+            res = self._solver.solve()
+        except Exception as exc:  # OSQP raises on invalid data (e.g. NaN); never propagate
+            return QPResult(None, False, f"osqp error: {exc}", 0, time.perf_counter() - t0)
+        dt = time.perf_counter() - t0
+        status = str(res.info.status)
+        x = res.x
+        ok = status in ("solved",) and x is not None and bool(np.all(np.isfinite(x)))
+        return QPResult(x.copy() if ok else None, ok, status, int(res.info.iter), dt)
