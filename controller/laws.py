@@ -224,13 +224,14 @@ class FlightController:
             Jpinv = damped_pinv(Jbar, p.pinv_damping)
             N = np.eye(n) - Jpinv @ Jbar
             G_B_I = k.G_B_Ilock
+            I0_inv = np.linalg.inv(I0)
+            h_B = R.T @ h[3:]
+            omega_16 = I0_inv @ h_B if p.eq16_omega == "momentum" else omega
             # (16) u2 = J̄† (I_0 − ^{G[B]}I) ^Bω_B + N u3
-            u2_bias = Jpinv @ ((I0 - G_B_I) @ omega)
+            u2_bias = Jpinv @ ((I0 - G_B_I) @ omega_16)
             lam_bias = k.Lambda_s @ u2_bias
             gam_bias = Kt @ k.J_h_s @ u2_bias
             # Lemma 1 quantities in G[B]
-            I0_inv = np.linalg.inv(I0)
-            h_B = R.T @ h[3:]
             hdot_B = R.T @ (k.A[3:] @ T) - np.cross(omega, h_B)  # ^{G[B]}ḣ_ω (no accelerations)
             hd = I0 @ ref.omega_d
             hd_dot = I0 @ ref.omega_d_dot

@@ -18,6 +18,7 @@ import numpy as np
 CONTROLLER_KINDS = ("task-based", "momentum-based")
 C1_INERTIA = ("I0", "paper")  # which inertia multiplies c1 in (18a)
 MAPPING = ("exact", "paper")  # ^{G[B]}ḧ* -> ^{G[I]}ḧ* (Remark after eq. 20)
+EQ16_OMEGA = ("momentum", "measured")  # which ^Bω_B enters (16)
 
 #: reference postural gain, CONTROLLED joint order: torso 3, left arm 5, right arm 5, legs 6+6
 _POSTURAL = 0.1 * np.array([10, 10, 10] + [5, 5, 5, 10, 1] * 2 + [10] * 12, dtype=float)
@@ -62,6 +63,10 @@ class ControllerParams:
     c0, c1:        gains of eq. (18a) [1/s], > 0. Defaults 50, 50.
     c1_inertia:    ``I0`` (the proof's I_0⁻¹ in the c1 term) or ``paper`` (^{G[B]}I⁻¹ as printed).
     mapping:       ``exact`` (with the rotation terms of B) or ``paper`` (^{G[I]}ḧ* = R ^{G[B]}ḧ*).
+    eq16_omega:    ``momentum``: (16) with ^Bω_B := I_0⁻¹ ^{G[B]}h_ω, the angular velocity that (15)
+                   leaves once the joints move (the momentum is conserved through the joint-velocity
+                   change), so (15) holds after the step even if it did not before; ``measured``:
+                   the measured ^Bω_B as printed. Both coincide whenever (15) holds.
     pinv_damping:  damping ε of (J̄_ω^s)† = J̄ᵀ(J̄J̄ᵀ + ε² 1_3)⁻¹ [kg m²/...]; 0 = exact pseudo-inverse.
     joint_limit_margin: joints are kept this far inside their limits by the u2 bounds [rad].
     qp_eps:        OSQP absolute and relative tolerance.  qp_max_iter: OSQP iteration cap.
@@ -85,6 +90,7 @@ class ControllerParams:
     c1: float = 50.0
     c1_inertia: str = "I0"
     mapping: str = "exact"
+    eq16_omega: str = "momentum"
     pinv_damping: float = 0.0
     joint_limit_margin: float = 0.02
     qp_eps: float = 1e-7
@@ -97,6 +103,8 @@ class ControllerParams:
             raise ValueError(f"ControllerParams: field 'c1_inertia' = {self.c1_inertia!r}; expected one of {C1_INERTIA}")
         if self.mapping not in MAPPING:
             raise ValueError(f"ControllerParams: field 'mapping' = {self.mapping!r}; expected one of {MAPPING}")
+        if self.eq16_omega not in EQ16_OMEGA:
+            raise ValueError(f"ControllerParams: field 'eq16_omega' = {self.eq16_omega!r}; expected one of {EQ16_OMEGA}")
         p = _positive("period", self.period)
         if p > 0.1:
             raise ValueError(f"ControllerParams: field 'period' = {p!r}; expected a value in (0, 0.1] s")

@@ -65,7 +65,7 @@ class DenseQP:
                                    polishing=False, verbose=False, warm_starting=True, adaptive_rho=True)
             else:
                 self._solver.update(Px=Px, Ax=Cx, q=g, l=l, u=u)
-            res = self._solver.solve()
+            res = self._solver.solve(raise_error=False)
         except Exception as exc:  # OSQP raises on invalid data (e.g. NaN); never propagate
             return QPResult(None, False, f"osqp error: {exc}", 0, time.perf_counter() - t0)
         dt = time.perf_counter() - t0

@@ -1,0 +1,486 @@
+"""Analytic, smooth references (CoM trajectory and base attitude) for the flight controller.
+
+The scenarios are those of the paper, Sec. IV: ``hover``, ``chirp`` (Sec. IV B), ``task1``
+(Sec. IV C, orientation tracking), ``task2`` and ``task3`` (Sec. IV D, aggressive manoeuvres).
+Each one returns, at any time t, the desired CoM position I_p_G and its first three derivatives,
+the desired base rotation R_d and the desired angular velocity with its first two derivatives;
+the task-based law (paper eqs. 18-20) needs CoM jerk and d²ω_d/dt².
+
+Usage::
+
+    ref = make_reference("task2", I_p_G0=np.array([0.0, 0.0, 5.0]))
+    s = ref.sample(3.2)              # RefSample: s.I_p_G, s.I_v_G, ..., s.I_R_d, s.d_omega_d, ...
+
+Attitude convention (one place for all of jetcub's scenarios)
+---------------------------------------------------------------
+B is the iCub ``root_link``: x_B points BACKWARD, y_B to the robot's right, z_B up (towards the
+head). The scenario attitude ``rpy = (roll, pitch, yaw)`` gives the ZYX angles of B measured from
+a "flight frame" F, where F is I turned by ATTITUDE_YAW_OFFSET = π about z_I:
+
+    I_R_B = I_R_F · Rz(yaw) Ry(pitch) Rx(roll) = rpy_to_R(roll, pitch, yaw + ATTITUDE_YAW_OFFSET),
+    I_R_F = Rz(π)                                       (:func:`attitude_to_R`, :func:`R_to_attitude`)
+
+i.e. the iCub's own root_link ZYX angles with yaw shifted by 180°. So
+
+  (a) rpy = (0, 0, 0): upright robot facing +x of I (its forward axis -x_B maps to +x_I);
+  (b) pitch = -60°: leaning head first towards +x_I (I_R_B z_B has x-component +sin 60°),
+      which is the sign of the issue/paper ("pitch of -60 deg" while flying forward);
+  (c) yaw = +90°: robot faces +y_I; yaw turns the robot positively about z_I.
+  Roll is about the (backward) x_B axis: positive roll raises the robot's right side.
+  (A RIGHT factor, rpy_to_R(rpy) Rz(π), also gives (a) and (c) but makes pitch -60° lean the
+  head backwards, towards -x_I; hence the left factor.)
+
+The offset is a constant LEFT factor, so it does not change the body angular velocity: with
+R_d = I_R_F R(rpy), R_dᵀ Ṙ_d = R(rpy)ᵀ Ṙ(rpy) and the root_link body-frame rate of R_d is the
+ordinary ZYX body rate of the angles,
+
+    ω = [ r' - y' sin p,   p' cos r + y' cos p sin r,   -p' sin r + y' cos p cos r ].
+
+A (non-rotating) scenario at pitch -60° therefore flies along +x_I head first, as the paper's.
+
+Time derivatives are analytic: every angle and position is built as a truncated Taylor "jet"
+(value and derivatives up to order 3) with exact jet arithmetic (Leibniz rule for products,
+Faà di Bruno for sin/cos), and ω is evaluated in jet arithmetic from the angle jets, which gives
+ω, ω̇, ω̈ exactly (to rounding). No finite differences anywhere.
+
+Smoothness: all transitions and start-up ramps use the 7th-order smoothstep
+s(τ) = 35τ⁴ − 84τ⁵ + 70τ⁶ − 20τ⁷ (s', s'', s''' vanish at τ = 0 and τ = 1), so positions and
+angles are C³ in time: CoM jerk and ω̈_d are continuous (the 4th derivatives are not).
+
+Times: t < 0, NaN or ±inf raise ValueError. For t > duration the formulas simply CONTINUE
+smoothly (no clamping, which would create jumps in the derivatives): hover and task2 keep
+hovering, task3 keeps flying along +y, task1 keeps spinning and oscillating, chirp keeps sweeping.
+
+``rpy`` in RefSample is the continuous (unwrapped) scenario attitude; task1's yaw grows without
+bound. Use :func:`R_to_attitude` to read angles (wrapped to (-π, π]) back from a rotation.
+
+Start-up (not specified by the paper, our choice): task1 and chirp ramp in with s(t/2) over the
+first 2 s, so at t = 0 the reference is at rest (ω = ω̇ = ω̈ = 0) and a trimmed robot at rest is
+consistent with it; task2 and task3 start in steady flight (constant velocity, zero acceleration,
+constant attitude) as the paper's description implies.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from .frames import R_to_rpy, rpy_to_R
+
+# ---------------------------------------------------------------------------------------------
+# Attitude convention
+# ---------------------------------------------------------------------------------------------
+
+ATTITUDE_YAW_OFFSET = math.pi  # [rad] F = I turned by π about z_I; see the module docstring
+I_R_F = rpy_to_R(0.0, 0.0, ATTITUDE_YAW_OFFSET)  # rotation of the flight frame F in I
+
+
+def attitude_to_R(rpy: np.ndarray) -> np.ndarray:
+    """I_R_B (root_link) of the scenario attitude rpy = (roll, pitch, yaw) [rad] (module docstring)."""
+    r, p, y = (float(a) for a in rpy)
+    return rpy_to_R(r, p, y + ATTITUDE_YAW_OFFSET)
+
+
+def R_to_attitude(I_R_B: np.ndarray) -> np.ndarray:
+    """Scenario attitude (roll, pitch, yaw) [rad] of a root_link rotation; inverse of
+    :func:`attitude_to_R`, pitch in [-π/2, π/2], roll and yaw in (-π, π]."""
+    return R_to_rpy(I_R_F.T @ np.asarray(I_R_B, dtype=float))
+
+
+# ---------------------------------------------------------------------------------------------
+# Truncated Taylor jets: (f, f', f'', f''') of a function of t
+# ---------------------------------------------------------------------------------------------
+
+_BINOM = ((1,), (1, 1), (1, 2, 1), (1, 3, 3, 1))
+ORDER = 3  # highest derivative carried by the position and angle jets
+
+
+class Jet:
+    """Value and time derivatives d = (f, f', ..., f^(n)), n <= 3, with exact arithmetic.
+
+    Binary operations truncate to the lower order of the operands; :meth:`deriv` drops one order.
+    """
+
+    __slots__ = ("d",)
+    __array_ufunc__ = None  # numpy scalars defer to Jet's reflected operators
+
+    def __init__(self, d):
+        self.d = tuple(float(x) for x in d)
+
+    @property
+    def order(self) -> int:
+        return len(self.d) - 1
+
+    @staticmethod
+    def const(c: float, order: int = ORDER) -> Jet:
+        return Jet((c,) + (0.0,) * order)
+
+    @staticmethod
+    def time(t: float, order: int = ORDER) -> Jet:
+        return Jet(((t, 1.0) + (0.0,) * order)[: order + 1])
+
+    def deriv(self) -> Jet:
+        """Jet of f' (one order less)."""
+        return Jet(self.d[1:])
+
+    @staticmethod
+    def integral(value: float, dj: Jet) -> Jet:
+        """Jet of F with F = value and F' given by the jet dj (order raised by one, max 3)."""
+        return Jet((value,) + dj.d[:ORDER])
+
+    def _n(self, o: Jet) -> int:
+        return min(len(self.d), len(o.d))
+
+    def __add__(self, o):
+        if isinstance(o, Jet):
+            n = self._n(o)
+            return Jet(a + b for a, b in zip(self.d[:n], o.d[:n]))
+        return Jet((self.d[0] + o,) + self.d[1:])
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return Jet(-a for a in self.d)
+
+    def __sub__(self, o):
+        return self + (-o)
+
+    def __rsub__(self, o):
+        return (-self) + o
+
+    def __mul__(self, o):
+        if isinstance(o, Jet):
+            n = self._n(o)
+            a, b = self.d, o.d
+            return Jet(sum(c * a[j] * b[k - j] for j, c in enumerate(_BINOM[k])) for k in range(n))
+        return Jet(o * a for a in self.d)
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, c: float):
+        return Jet(a / c for a in self.d)
+
+    def _compose(self, g) -> Jet:
+        """Jet of g(f) from g0..g3 = g, g', g'', g''' at f (Faà di Bruno up to order 3)."""
+        u = self.d
+        h = [g[0]]
+        if len(u) > 1:
+            h.append(g[1] * u[1])
+        if len(u) > 2:
+            h.append(g[2] * u[1] ** 2 + g[1] * u[2])
+        if len(u) > 3:
+            h.append(g[3] * u[1] ** 3 + 3.0 * g[2] * u[1] * u[2] + g[1] * u[3])
+        return Jet(h)
+
+
+def jsin(u: Jet) -> Jet:
+    s, c = math.sin(u.d[0]), math.cos(u.d[0])
+    return u._compose((s, c, -s, -c))
+
+
+def jcos(u: Jet) -> Jet:
+    s, c = math.sin(u.d[0]), math.cos(u.d[0])
+    return u._compose((c, -s, -c, s))
+
+
+def body_rate_jets(r: Jet, p: Jet, y: Jet) -> list[Jet]:
+    """Jets (order = angle order − 1) of the ZYX body angular velocity ω with R(rpy)ᵀṘ = S(ω)."""
+    dr, dp, dy = r.deriv(), p.deriv(), y.deriv()
+    sr, cr, sp, cp = jsin(r), jcos(r), jsin(p), jcos(p)
+    return [dr - dy * sp, dp * cr + dy * cp * sr, -(dp * sr) + dy * cp * cr]
+
+
+# ---------------------------------------------------------------------------------------------
+# 7th-order smoothstep and its integral, as jets of t
+# ---------------------------------------------------------------------------------------------
+
+_P = np.polynomial.polynomial
+_SMOOTH = np.array([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])  # s(τ), coefficients of τ^k
+_SMOOTH_INT = _P.polyint(_SMOOTH)  # S(τ) = ∫_0^τ s = 7τ⁵ − 14τ⁶ + 10τ⁷ − 2.5τ⁸, S(1) = 1/2
+_SMOOTH_D = [_SMOOTH] + [_P.polyder(_SMOOTH, k) for k in range(1, ORDER + 1)]
+_SMOOTH_INT_D = [_SMOOTH_INT] + [_P.polyder(_SMOOTH_INT, k) for k in range(1, ORDER + 1)]
+
+
+def smoothstep(tau: float) -> float:
+    """s(τ) = 35τ⁴ − 84τ⁵ + 70τ⁶ − 20τ⁷ on [0, 1], 0 before, 1 after."""
+    tau = min(max(tau, 0.0), 1.0)
+    return float(_P.polyval(tau, _SMOOTH))
+
+
+def smoothstep_jet(t: float, t0: float, T: float) -> Jet:
+    """Jet in t of s((t − t0)/T): 0 → 1 over [t0, t0 + T] [s]."""
+    tau = (t - t0) / T
+    if tau <= 0.0:
+        return Jet.const(0.0)
+    if tau >= 1.0:
+        return Jet.const(1.0)
+    return Jet(_P.polyval(tau, c) / T**k for k, c in enumerate(_SMOOTH_D))
+
+
+def smoothstep_integral_jet(t: float, t0: float, T: float) -> Jet:
+    """Jet in t of ∫_{t0}^{t} s((u − t0)/T) du [s]: 0 before t0, t − t0 − T/2 after t0 + T."""
+    tau = (t - t0) / T
+    if tau <= 0.0:
+        return Jet.const(0.0)
+    if tau >= 1.0:
+        return Jet((t - t0 - 0.5 * T, 1.0, 0.0, 0.0))
+    return Jet(_P.polyval(tau, c) * T ** (1 - k) for k, c in enumerate(_SMOOTH_INT_D))
+
+
+# ---------------------------------------------------------------------------------------------
+# Samples and references
+# ---------------------------------------------------------------------------------------------
+
+
+def _ro(x) -> np.ndarray:
+    a = np.array(x, dtype=float)
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True)
+class RefSample:
+    """The desired state at time t (arrays are read-only). Frames: I inertial, B = root_link,
+    d = desired root_link frame (orientation R_d)."""
+
+    t: float  # [s]
+    I_p_G: np.ndarray  # desired CoM position (3,) [m], in I
+    I_v_G: np.ndarray  # its velocity (3,) [m/s]
+    I_a_G: np.ndarray  # acceleration (3,) [m/s²]
+    I_j_G: np.ndarray  # jerk (3,) [m/s³]
+    rpy: np.ndarray  # desired scenario attitude (roll, pitch, yaw) (3,) [rad], unwrapped
+    I_R_d: np.ndarray  # desired root_link rotation (3, 3) = attitude_to_R(rpy)
+    d_omega_d: np.ndarray  # desired angular velocity in the desired body frame, R_dᵀṘ_d = S(ω_d) [rad/s]
+    d_omega_d_dot: np.ndarray  # its time derivative [rad/s²]
+    d_omega_d_ddot: np.ndarray  # its second time derivative [rad/s³]
+
+
+def _sample_from_jets(t: float, p: list[Jet], a: list[Jet]) -> RefSample:
+    w = body_rate_jets(*a)
+    return RefSample(
+        t=t,
+        I_p_G=_ro([j.d[0] for j in p]),
+        I_v_G=_ro([j.d[1] for j in p]),
+        I_a_G=_ro([j.d[2] for j in p]),
+        I_j_G=_ro([j.d[3] for j in p]),
+        rpy=_ro([j.d[0] for j in a]),
+        I_R_d=_ro(attitude_to_R([j.d[0] for j in a])),
+        d_omega_d=_ro([j.d[0] for j in w]),
+        d_omega_d_dot=_ro([j.d[1] for j in w]),
+        d_omega_d_ddot=_ro([j.d[2] for j in w]),
+    )
+
+
+def _vec3(x, what: str) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} must be a finite 3-vector, got {x!r}")
+    return a.copy()
+
+
+class Reference(ABC):
+    """A scenario: ``name``, ``duration`` [s], ``sample(t)``. ``breakpoints`` [s] are the times
+    where a transition starts or ends (the reference is C³ there, not C⁴)."""
+
+    name: str = ""
+    duration: float = 0.0  # [s]
+    breakpoints: tuple[float, ...] = ()  # [s]
+
+    def __init__(self, I_p_G0, rpy0):
+        self.I_p_G0 = _vec3(I_p_G0, "I_p_G0")  # CoM position at t = 0 [m], in I
+        self.rpy0 = _vec3(rpy0, "rpy0")  # scenario attitude at t = 0 [rad]
+        self.I_p_G0.flags.writeable = False
+        self.rpy0.flags.writeable = False
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(I_p_G0={self.I_p_G0.tolist()}, rpy0={self.rpy0.tolist()})"
+
+    def sample(self, t: float) -> RefSample:
+        """Desired state at time t [s] >= 0 (continues smoothly beyond ``duration``)."""
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise ValueError(f"{self.name}: time t must be a real number, got {t!r}") from None
+        if not math.isfinite(t):
+            raise ValueError(f"{self.name}: time t must be finite, got {t!r}")
+        if t < 0.0:
+            raise ValueError(f"{self.name}: time t must be >= 0 s, got {t!r} s")
+        p, a = self._jets(t)
+        return _sample_from_jets(t, p, a)
+
+    @abstractmethod
+    def _jets(self, t: float) -> tuple[list[Jet], list[Jet]]:
+        """Jets (order 3) of the 3 CoM coordinates and of the 3 scenario angles at time t."""
+
+    def _const_p(self) -> list[Jet]:
+        return [Jet.const(c) for c in self.I_p_G0]
+
+
+# --- hover -----------------------------------------------------------------------------------
+
+
+class HoverReference(Reference):
+    """Constant CoM I_p_G0 and constant attitude rpy0; 10 s."""
+
+    name, duration = "hover", 10.0
+
+    def _jets(self, t):
+        return self._const_p(), [Jet.const(c) for c in self.rpy0]
+
+
+# --- task 1 (Sec. IV C) ----------------------------------------------------------------------
+
+TASK1_YAW_RATE = 1.0  # [rad/s] spinning speed (Sec. IV C)
+TASK1_AMPLITUDE = math.radians(15.0)  # [rad] roll and pitch amplitude (Sec. IV C)
+TASK1_FREQUENCY = 0.25  # [Hz] (Sec. IV C)
+TASK1_PITCH_PHASE = 0.0  # [rad] our choice: pitch in phase with roll (paper does not say)
+RAMP_DURATION = 2.0  # [s] smoothstep start-up ramp of task1 and chirp (our choice)
+
+
+class Task1Reference(Reference):
+    """Sec. IV C: hover at I_p_G0 (5 m in the paper) while yaw spins at 1 rad/s and roll, pitch
+    follow 15°, 0.25 Hz sinusoids; 20 s. Start-up ramp (ours), σ(t) = s(t/2):
+
+        yaw   = yaw0   + 1 rad/s · ∫_0^t σ,
+        roll  = roll0  + 15° σ(t) sin(2π f t),
+        pitch = pitch0 + 15° σ(t) sin(2π f t + TASK1_PITCH_PHASE).
+    """
+
+    name, duration, breakpoints = "task1", 20.0, (RAMP_DURATION,)
+
+    def _jets(self, t):
+        sig = smoothstep_jet(t, 0.0, RAMP_DURATION)
+        ph = 2.0 * math.pi * TASK1_FREQUENCY * Jet.time(t)
+        amp = TASK1_AMPLITUDE * sig
+        r0, p0, y0 = self.rpy0
+        roll = r0 + amp * jsin(ph)
+        pitch = p0 + amp * jsin(ph + TASK1_PITCH_PHASE)
+        yaw = y0 + TASK1_YAW_RATE * smoothstep_integral_jet(t, 0.0, RAMP_DURATION)
+        return self._const_p(), [roll, pitch, yaw]
+
+
+# --- tasks 2-3 (Sec. IV D) -------------------------------------------------------------------
+
+FLIGHT_SPEED = 30.0 / 3.6  # [m/s] 30 km/h (Sec. IV D)
+FLIGHT_PITCH = math.radians(-60.0)  # [rad] pitch while flying (Sec. IV D); head first, see top
+MANOEUVRE_START = 2.0  # [s] start of the stop (task2) / the turn (task3)
+MANOEUVRE_DURATION = 5.0  # [s] "in 5 s" (Sec. IV D)
+TASK2_YAW_DELAY = 2.0  # [s] after the stop ends, "after two seconds"
+TASK2_YAW_CHANGE = math.radians(90.0)  # [rad]
+TASK3_TURN = math.radians(90.0)  # [rad] from +x to +y
+
+
+class Task2Reference(Reference):
+    """Sec. IV D: fly at 30 km/h along the heading yaw0 (+x_I by default) at pitch -60° (rpy0
+    default (0, -60°, 0)); stop over [2, 7] s, v = V (1 − s((t−2)/5)), position the exact
+    integral, while pitch blends pitch0 → 0; yaw blends yaw0 → yaw0 + 90° over [9, 14] s; 18 s."""
+
+    name, duration = "task2", 18.0
+    breakpoints = (MANOEUVRE_START, MANOEUVRE_START + MANOEUVRE_DURATION,
+                   MANOEUVRE_START + MANOEUVRE_DURATION + TASK2_YAW_DELAY,
+                   MANOEUVRE_START + 2 * MANOEUVRE_DURATION + TASK2_YAW_DELAY)
+
+    def _jets(self, t):
+        t0, T = MANOEUVRE_START, MANOEUVRE_DURATION
+        dist = FLIGHT_SPEED * (Jet.time(t) - smoothstep_integral_jet(t, t0, T))  # along-track [m]
+        r0, p0, y0 = self.rpy0
+        u = (math.cos(y0), math.sin(y0), 0.0)
+        p = [c + ui * dist for c, ui in zip(self.I_p_G0, u)]
+        pitch = p0 - p0 * smoothstep_jet(t, t0, T)
+        yaw = y0 + TASK2_YAW_CHANGE * smoothstep_jet(t, t0 + T + TASK2_YAW_DELAY, T)
+        return p, [Jet.const(r0), pitch, yaw]
+
+
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(48)
+
+
+class Task3Reference(Reference):
+    """Sec. IV D: fly at 30 km/h along psi0 = yaw0 (+x_I by default) at pitch -60°; turn over
+    [2, 7] s to fly along psi0 + 90° (+y_I) at constant speed: ψ = psi0 + 90° s((t−2)/5),
+    v = V [cos ψ, sin ψ, 0], yaw = ψ (head parallel to the flight direction), pitch constant; 12 s.
+
+    Position = exact integral of v: closed form outside the turn; during the turn a 48-point
+    Gauss-Legendre quadrature of the entire integrand (error ~ rounding). Its derivatives
+    (v, a, j) are analytic jets.
+    """
+
+    name, duration = "task3", 12.0
+    breakpoints = (MANOEUVRE_START, MANOEUVRE_START + MANOEUVRE_DURATION)
+
+    def _turn_distance(self, t: float) -> np.ndarray:
+        """∫_{t0}^{t} [cos ψ, sin ψ] du [s] for t in [t0, t0 + T] (Gauss-Legendre)."""
+        t0, T = MANOEUVRE_START, MANOEUVRE_DURATION
+        h = 0.5 * (t - t0)
+        tau = h * (_GL_X + 1.0) / T  # nodes t0 + h (x + 1) mapped to τ
+        psi = self.rpy0[2] + TASK3_TURN * _P.polyval(tau, _SMOOTH)
+        return h * np.array([_GL_W @ np.cos(psi), _GL_W @ np.sin(psi)])
+
+    def _jets(self, t):
+        t0, T = MANOEUVRE_START, MANOEUVRE_DURATION
+        r0, p0, y0 = self.rpy0
+        psi = y0 + TASK3_TURN * smoothstep_jet(t, t0, T)
+        vx, vy = FLIGHT_SPEED * jcos(psi), FLIGHT_SPEED * jsin(psi)
+        x0, y0_, z0 = self.I_p_G0
+        before = FLIGHT_SPEED * min(t, t0) * np.array([math.cos(y0), math.sin(y0)])
+        if t <= t0:
+            xy = before
+        elif t <= t0 + T:
+            xy = before + FLIGHT_SPEED * self._turn_distance(t)
+        else:
+            y1 = y0 + TASK3_TURN
+            xy = before + FLIGHT_SPEED * self._turn_distance(t0 + T) \
+                + FLIGHT_SPEED * (t - t0 - T) * np.array([math.cos(y1), math.sin(y1)])
+        p = [Jet.integral(x0 + xy[0], vx), Jet.integral(y0_ + xy[1], vy), Jet.const(z0)]
+        return p, [Jet.const(r0), Jet.const(p0), psi]
+
+
+# --- chirp (Sec. IV B) -----------------------------------------------------------------------
+
+CHIRP_AMPLITUDE = math.radians(7.5)  # [rad] A_m (Sec. IV B)
+CHIRP_F0 = 0.2  # [Hz] f0 (Sec. IV B)
+CHIRP_K = 0.0175  # [1/s²] k (Sec. IV B)
+
+
+def chirp_frequency(t):
+    """Instantaneous chirp frequency f0 + k t [Hz] at time t [s] (works on arrays)."""
+    if np.ndim(t):
+        return CHIRP_F0 + CHIRP_K * np.asarray(t, dtype=float)
+    return CHIRP_F0 + CHIRP_K * float(t)
+
+
+class ChirpReference(Reference):
+    """Sec. IV B: roll, pitch and yaw all follow α = α0 + A_m σ(t) sin(2π(f0 t + k t²/2)),
+    A_m = 7.5°, f0 = 0.2 Hz, k = 0.0175 1/s², α0 = rpy0; σ(t) = s(t/2) is our start-up ramp;
+    CoM constant; 40 s (0.2 → 0.9 Hz)."""
+
+    name, duration, breakpoints = "chirp", 40.0, (RAMP_DURATION,)
+
+    def _jets(self, t):
+        tt = Jet.time(t)
+        ph = 2.0 * math.pi * (CHIRP_F0 * tt + 0.5 * CHIRP_K * tt * tt)
+        sig = CHIRP_AMPLITUDE * smoothstep_jet(t, 0.0, RAMP_DURATION) * jsin(ph)
+        return self._const_p(), [a0 + sig for a0 in self.rpy0]
+
+
+# ---------------------------------------------------------------------------------------------
+# Registry
+# ---------------------------------------------------------------------------------------------
+
+REFERENCES: dict[str, type[Reference]] = {
+    c.name: c for c in (HoverReference, Task1Reference, Task2Reference, Task3Reference, ChirpReference)
+}
+DEFAULT_RPY0: dict[str, tuple[float, float, float]] = {
+    "hover": (0.0, 0.0, 0.0), "task1": (0.0, 0.0, 0.0), "chirp": (0.0, 0.0, 0.0),
+    "task2": (0.0, FLIGHT_PITCH, 0.0), "task3": (0.0, FLIGHT_PITCH, 0.0),
+}
+
+
+def make_reference(name: str, I_p_G0, rpy0=None) -> Reference:
+    """The reference ``name`` (one of REFERENCES) starting with the CoM at I_p_G0 [m] and the
+    scenario attitude rpy0 [rad] (default DEFAULT_RPY0[name]: zeros, (0, -60°, 0) for task2/3)."""
+    if name not in REFERENCES:
+        raise ValueError(f"unknown reference {name!r}; valid names: {', '.join(sorted(REFERENCES))}")
+    return REFERENCES[name](I_p_G0, DEFAULT_RPY0[name] if rpy0 is None else rpy0)
