@@ -93,8 +93,8 @@ class ControllerParams:
     eq16_omega: str = "momentum"
     pinv_damping: float = 0.0
     joint_limit_margin: float = 0.02
-    qp_eps: float = 1e-7
-    qp_max_iter: int = 4000
+    qp_eps: float = 1e-6
+    qp_max_iter: int = 10000
 
     def __post_init__(self) -> None:
         if self.kind not in CONTROLLER_KINDS:

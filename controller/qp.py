@@ -62,7 +62,8 @@ class DenseQP:
                 Cm = self._C.copy()
                 Cm.data = Cx
                 self._solver.setup(P, g, Cm, l, u, eps_abs=self._eps, eps_rel=self._eps, max_iter=self._max_iter,
-                                   polishing=False, verbose=False, warm_starting=True, adaptive_rho=True)
+                                   polishing=False, verbose=False, warm_starting=True, adaptive_rho=True,
+                                   scaling=25, check_termination=5)
             else:
                 self._solver.update(Px=Px, Ax=Cx, q=g, l=l, u=u)
             res = self._solver.solve(raise_error=False)

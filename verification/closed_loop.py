@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.frames import R_to_rpy, rotation_error_angle
+from controller.frames import rotation_error_angle
+from controller.references import R_to_attitude
 from controller.laws import FlightController, Measurement, RefPoint
 from controller.model import RobotModel
 from controller.params import ControllerParams
@@ -88,7 +89,7 @@ def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, 
         u1, u2, state, d = ctrl.step(state, meas, ref)
         trace.append(
             t=t, I_p_B=ps.I_p_B, I_p_G=plant.com(), I_p_G_ref=sample.I_p_G, I_R_B=ps.I_R_B, I_R_d=sample.I_R_d,
-            rpy=R_to_rpy(ps.I_R_B), rpy_ref=sample.rpy, T=ps.T, u1=u1, u2=u2, s=ps.s, com_error=d.com_error,
+            rpy=R_to_attitude(ps.I_R_B), rpy_ref=sample.rpy, T=ps.T, u1=u1, u2=u2, s=ps.s, com_error=d.com_error,
             rot_error=rotation_error_angle(ps.I_R_B, sample.I_R_d), qp_status=d.qp_status, V=d.V, Vdot=d.Vdot,
             Vdot_closed=d.Vdot_closed, V1=d.V1, V2=d.V2, V3=d.V3, eq15_residual=d.eq15_residual,
             residual=d.residual, sv_A_B=d.sv_A_B, sv_Jw=d.sv_Jw, inertia_drift=d.inertia_drift, Vm=d.Vm,
