@@ -27,6 +27,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_plant.py
 	$(BIN)/python benchmarks/bench_model.py
+	$(BIN)/python benchmarks/bench_closed_loop.py
 
 clean:
 	rm -rf $(VENV) $(OUT) fmus/build .pytest_cache

@@ -51,71 +51,7 @@ CALLS_1 = 1000  # advance(..., 1) calls per run -> 1000 steps
 FLIP_S = 0.5  # sign flip period of u2 [s simulated]
 
 
-# --- shared helpers (kept local: the benchmarks are stand-alone scripts) -------------------------
-def _version(module: str, dist: str) -> str | None:
-    mod = sys.modules.get(module)
-    v = getattr(mod, "__version__", None) if mod is not None else None
-    if v is None:
-        try:
-            from importlib.metadata import version
-
-            v = version(dist)
-        except Exception:
-            return None
-    return str(v)
-
-
-def _cpu_model() -> str | None:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return None
-
-
-def _git_commit() -> str | None:
-    try:
-        out = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
-                             capture_output=True, text=True, timeout=5)
-        if out.returncode != 0:
-            return None
-        return out.stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
-def machine_info() -> dict:
-    return {
-        "processor": platform.processor() or platform.machine(),
-        "machine": platform.machine(),
-        "cpu_model": _cpu_model(),
-        "cpu_count": os.cpu_count(),
-        "python": platform.python_version(),
-        "numpy": _version("numpy", "numpy"),
-        "dartpy": _version("dartpy", "dartpy"),
-        "pinocchio": _version("pinocchio", "pin"),
-        "platform": platform.platform(),
-    }
-
-
-def machine_line(info: dict) -> str:
-    cpu = info["processor"] + (f" ({info['cpu_model']})" if info["cpu_model"] else "")
-    return (f"machine: {cpu}, {info['cpu_count']} CPUs, python {info['python']}, numpy {info['numpy']}, "
-            f"dartpy {info['dartpy']}, pinocchio {info['pinocchio']}")
-
-
-def write_json_atomic(path: str, payload: dict) -> None:
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = str(target) + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(payload, f, indent=2)
-        f.write("\n")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, target)
+from _common import _git_commit, machine_info, machine_line, write_json_atomic  # noqa: E402
 
 
 # --- the measurements -------------------------------------------------------------------------
