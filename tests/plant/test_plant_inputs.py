@@ -67,3 +67,18 @@ def test_bounded_least_squares_matches_scipy_oracle():
         ref = lsq_linear(A, b, bounds=(lo, hi), tol=1e-14).x
         assert np.linalg.norm(A @ x - b) <= np.linalg.norm(A @ ref - b) + 1e-10
         assert np.all(x >= lo) and np.all(x <= hi)
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-5, 1.0, np.pi - 1e-3, np.pi - 1e-7, np.pi])
+def test_base_orientation_roundtrip_including_near_pi(plant, angle):
+    """The rotation-vector conversion at DART's FreeJoint boundary, small angles and near π."""
+    from plant.dart_plant import _exp_so3, _log_so3
+
+    axis = np.array([0.3, -0.5, 0.81])
+    axis /= np.linalg.norm(axis)
+    R = _exp_so3(angle * axis)
+    assert np.abs(R.T @ R - np.eye(3)).max() < 1e-14
+    r = _log_so3(R)
+    np.testing.assert_allclose(_exp_so3(r), R, atol=1e-12)
+    plant.reset(I_R_B=R)
+    np.testing.assert_allclose(plant.state().I_R_B, R, atol=1e-12)
