@@ -29,6 +29,8 @@ from .params import ControllerParams
 from .qp import DenseQP
 
 QP_OK, QP_FAILED = 0, 1
+#: |dual| above this (relative to max|g|) marks a QP bound as active
+ACTIVE_DUAL_TOL = 1e-7
 
 
 @dataclass(frozen=True)
@@ -84,7 +86,7 @@ class Diagnostics:
     sv_A_B: singular values of [A B̄] (or [A B]), descending; sv_Jw: of J̄_ω^s (3);
     V, V1, V2, V3, Vdot (eq. 22 with measured ω̃), Vdot_closed (eq. 23), h_tilde_w, h_tilde_w_dot,
     skv (3 each, G[B]); eq15_residual |^{G[B]}h_ω − I_0 ^Bω_B|; inertia_drift |^{G[B]}I − I_0|_F;
-    Vm (momentum-based Lyapunov function); u_bounds_active: any bound within 1e-6 of active;
+    Vm (momentum-based Lyapunov function); u_bounds_active: some bound of (7b) has a nonzero OSQP dual (it changes the optimum);
     com_error: I_p_G − I_p_G^d [m].
     """
 
@@ -116,6 +118,78 @@ def damped_pinv(J: np.ndarray, eps: float) -> np.ndarray:
     if eps == 0.0:
         return np.linalg.pinv(J)
     return J.T @ np.linalg.inv(J @ J.T + eps**2 * np.eye(J.shape[0]))
+
+
+@dataclass(frozen=True)
+class AttitudeError:
+    """Lemma 1's error quantities in G[B] (body axes): h̃_ω = ^{G[B]}h_ω − I_0 ω_d [kg m²/s],
+    its rate h̃̇_ω [N m], skv = (skew(R_dᵀR))^∨ (18b) and its rate skv̇ [1/s]; E = R_dᵀ R."""
+
+    h_tilde: np.ndarray
+    h_tilde_dot: np.ndarray
+    skv: np.ndarray
+    skv_dot: np.ndarray
+    E: np.ndarray
+
+
+def attitude_error(I_R_B: np.ndarray, I_R_d: np.ndarray, B_omega_B: np.ndarray, d_omega_d: np.ndarray,
+                   d_omega_d_dot: np.ndarray, G_B_h_w: np.ndarray, G_B_h_w_dot: np.ndarray,
+                   G_B_I0: np.ndarray) -> AttitudeError:
+    """h̃_ω, h̃̇_ω, skv, skv̇ from the attitude, ω, ω_d and the angular momentum and its rate (G[B])."""
+    # (17a)-(17b) desired momentum ^{G[B]}h^d_ω = I_0 ω_d and its rate
+    ht = G_B_h_w - G_B_I0 @ d_omega_d
+    ht_dot = G_B_h_w_dot - G_B_I0 @ d_omega_d_dot
+    E = I_R_d.T @ I_R_B
+    # (18b) skv = (skew(R_dᵀ R))^∨, Ė = E S(ω) − S(ω_d) E
+    skv = vee(skew_part(E))
+    skv_dot = vee(skew_part(E @ skew(B_omega_B) - skew(d_omega_d) @ E))
+    return AttitudeError(ht, ht_dot, skv, skv_dot, E)
+
+
+def lemma1_law(err: AttitudeError, G_B_I0: np.ndarray, c0: float, c1: float, d_omega_d_ddot: np.ndarray,
+               P1: np.ndarray | None = None) -> np.ndarray:
+    """(18a) ^{G[B]}ḧ*_ω = ḧ^d − (1 + c0 I_0⁻¹) h̃̇ − c1 P h̃ − skv̇ − c0 I_0⁻¹ skv   [N m/s].
+
+    P = ``P1`` if given (^{G[B]}I⁻¹ as printed in the paper), else I_0⁻¹ (what the proof needs).
+    """
+    I0_inv = np.linalg.inv(G_B_I0)
+    P = I0_inv if P1 is None else P1
+    hd_ddot = G_B_I0 @ d_omega_d_ddot
+    # (18a)
+    return hd_ddot - (np.eye(3) + c0 * I0_inv) @ err.h_tilde_dot - c1 * P @ err.h_tilde - err.skv_dot \
+        - c0 * I0_inv @ err.skv
+
+
+@dataclass(frozen=True)
+class Lyapunov:
+    """Lemma 1's V (21) = V1 + V2 + V3 and V̇: ``Vdot`` from (22) with the given ω̃ and h̃̈,
+    ``Vdot_closed`` the closed form (23). Units: V [kg² m⁴/s²·(1/kg m²)] — consistent, not SI-named."""
+
+    V: float
+    V1: float
+    V2: float
+    V3: float
+    Vdot: float
+    Vdot_closed: float
+
+
+def lyapunov(err: AttitudeError, G_B_I0: np.ndarray, c0: float, c1: float, omega_tilde: np.ndarray,
+             h_tilde_ddot: np.ndarray) -> Lyapunov:
+    """(21) V = ½(c0+c1) tr(1 − R_dᵀR) + ½(c0+c1) h̃ᵀI_0⁻¹h̃ + ½|h̃̇ + skv + h̃|²;
+    (22) V̇ along the given ω̃ = ω − ω_d (body) and h̃̈; (23) V̇ = −c1 h̃ᵀI_0⁻¹h̃ − c0 aᵀI_0⁻¹a, a = h̃̇ + skv."""
+    I0_inv = np.linalg.inv(G_B_I0)
+    a, b = err.h_tilde_dot + err.skv, err.h_tilde
+    c01 = c0 + c1
+    # (21)
+    V1 = 0.5 * c01 * float(np.trace(np.eye(3) - err.E))
+    V2 = 0.5 * c01 * float(b @ I0_inv @ b)
+    V3 = 0.5 * float((a + b) @ (a + b))
+    # (22) d/dt tr(1 − E) = 2 ω̃ᵀ skv
+    Vdot = c01 * float(omega_tilde @ err.skv) + c01 * float(b @ I0_inv @ err.h_tilde_dot) \
+        + float((a + b) @ (h_tilde_ddot + err.h_tilde_dot + err.skv_dot))
+    # (23)
+    Vdot_closed = -c1 * float(b @ I0_inv @ b) - c0 * float(a @ I0_inv @ a)
+    return Lyapunov(V1 + V2 + V3, V1, V2, V3, Vdot, Vdot_closed)
 
 
 class FlightController:
@@ -233,18 +307,10 @@ class FlightController:
             gam_bias = Kt @ k.J_h_s @ u2_bias
             # Lemma 1 quantities in G[B]
             hdot_B = R.T @ (k.A[3:] @ T) - np.cross(omega, h_B)  # ^{G[B]}ḣ_ω (no accelerations)
-            hd = I0 @ ref.omega_d
-            hd_dot = I0 @ ref.omega_d_dot
-            hd_ddot = I0 @ ref.omega_d_ddot
-            ht = h_B - hd
-            ht_dot = hdot_B - hd_dot
-            E = ref.I_R_d.T @ R
-            skv = vee(skew_part(E))  # (18b)
-            E_dot = E @ skew(omega) - skew(ref.omega_d) @ E
-            skv_dot = vee(skew_part(E_dot))
-            P1 = I0_inv if p.c1_inertia == "I0" else np.linalg.inv(G_B_I)
+            err = attitude_error(R, ref.I_R_d, omega, ref.omega_d, ref.omega_d_dot, h_B, hdot_B, I0)
+            P1 = None if p.c1_inertia == "I0" else np.linalg.inv(G_B_I)
             # (18a)
-            hddot_star = hd_ddot - (np.eye(3) + p.c0 * I0_inv) @ ht_dot - p.c1 * P1 @ ht - skv_dot - p.c0 * I0_inv @ skv
+            hddot_star = lemma1_law(err, I0, p.c0, p.c1, ref.omega_d_ddot, P1)
             if p.mapping == "exact":
                 omega_dot = I0_inv @ hdot_B
                 W_ = skew(omega)
@@ -271,18 +337,10 @@ class FlightController:
             l = np.concatenate([lb1, lb2 - u2_bias])
             u = np.concatenate([ub1, ub2 - u2_bias])
             to_u = lambda x: (x[:m], u2_bias + N @ x[m:])  # noqa: E731
-            # Lemma 1's V (21) and V̇ (22)/(23)
-            a, b = ht_dot + skv, ht
-            c01 = p.c0 + p.c1
-            V1 = 0.5 * c01 * float(np.trace(np.eye(3) - E))
-            V2 = 0.5 * c01 * float(b @ I0_inv @ b)
-            V3 = 0.5 * float((a + b) @ (a + b))
-            ht_ddot = hddot_star - hd_ddot  # commanded (17c)
-            Vdot = c01 * float((omega - ref.omega_d) @ skv) + c01 * float(b @ I0_inv @ ht_dot) \
-                + float((a + b) @ (ht_ddot + ht_dot + skv_dot))
-            Vdot_closed = -p.c1 * float(b @ I0_inv @ b) - p.c0 * float(a @ I0_inv @ a)
-            lyap = dict(V=V1 + V2 + V3, V1=V1, V2=V2, V3=V3, Vdot=Vdot, Vdot_closed=Vdot_closed,
-                        h_tilde_w=ht, h_tilde_w_dot=ht_dot, skv=skv,
+            # Lemma 1's V (21) and V̇ (22)/(23); h̃̈ = commanded (17c)
+            ly = lyapunov(err, I0, p.c0, p.c1, omega - ref.omega_d, hddot_star - I0 @ ref.omega_d_ddot)
+            lyap = dict(V=ly.V, V1=ly.V1, V2=ly.V2, V3=ly.V3, Vdot=ly.Vdot, Vdot_closed=ly.Vdot_closed,
+                        h_tilde_w=err.h_tilde, h_tilde_w_dot=err.h_tilde_dot, skv=err.skv,
                         eq15_residual=float(np.linalg.norm(h_B - I0 @ omega)))
 
         res = self.qp.solve(H, g, C, l, u)
@@ -304,9 +362,9 @@ class FlightController:
             u3 = x[m:] if x is not None else np.linalg.lstsq(N, u2 - u2_bias, rcond=None)[0]
             residual = float(np.linalg.norm(sigma_bar + k.A @ u1 + B_bar @ u3))
         sv_AB = np.linalg.svd(M_task, compute_uv=False)
-        lo_all, hi_all = np.concatenate([lb1, lb2]), np.concatenate([ub1, ub2])
-        u_all = np.concatenate([u1, u2])
-        active = bool(np.any(u_all <= lo_all + 1e-6) or np.any(u_all >= hi_all - 1e-6))
+        # a bound is active when its OSQP dual is nonzero (the constraint changes the optimum);
+        # on a QP failure the safe input is reported as bound-limited
+        active = True if res.y is None else bool(np.any(np.abs(res.y) > ACTIVE_DUAL_TOL * (1.0 + np.abs(g).max())))
         # Momentum-based Lyapunov function V_m = ½ Iᵀ K_P I + ½|h̃|² + ½ ξ̃ᵀ K_O ξ̃, ξ̃ = h̃̇ + K_D h̃ + K_P I
         xi = h_t_dot + p.K_D @ h_t + p.K_P @ I_full
         Vm = 0.5 * float(I_full @ p.K_P @ I_full + h_t @ h_t + xi @ p.K_O @ xi)

@@ -20,14 +20,16 @@ from scipy import sparse
 
 @dataclass(frozen=True)
 class QPResult:
-    """x: solution (or None); ok: solved to tolerance; status: OSQP status text;
-    iterations; solve_time_s: wall time of the OSQP call [s]."""
+    """x: solution (or None); y: constraint duals (None if not solved; y_i != 0 means row i of
+    l <= C x <= u is active: < 0 at the lower, > 0 at the upper bound); ok: solved to tolerance;
+    status: OSQP status text; iterations; solve_time_s: wall time of the OSQP call [s]."""
 
     x: np.ndarray | None
     ok: bool
     status: str
     iterations: int
     solve_time_s: float
+    y: np.ndarray | None = None
 
 
 class DenseQP:
@@ -73,4 +75,5 @@ class DenseQP:
         status = str(res.info.status)
         x = res.x
         ok = status in ("solved",) and x is not None and bool(np.all(np.isfinite(x)))
-        return QPResult(x.copy() if ok else None, ok, status, int(res.info.iter), dt)
+        return QPResult(x.copy() if ok else None, ok, status, int(res.info.iter), dt,
+                        res.y.copy() if ok else None)

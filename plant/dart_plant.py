@@ -360,6 +360,21 @@ class JetPlant:
             l[k] = X[:3, :3] @ axis
         return p, l
 
+    def link_names(self) -> tuple[list[str], list[str | None]]:
+        """DART body names and each body's parent body name (None for the root)."""
+        names, parents = [], []
+        for i in range(self.skel.getNumBodyNodes()):
+            body = self.skel.getBodyNode(i)
+            parent = body.getParentBodyNode()
+            names.append(body.getName())
+            parents.append(None if parent is None else parent.getName())
+        return names, parents
+
+    def link_transforms(self) -> np.ndarray:
+        """^I X_L (n_bodies, 4, 4): world pose of every DART body frame (order of ``link_names``)."""
+        return np.array([self.skel.getBodyNode(i).getWorldTransform().matrix()
+                         for i in range(self.skel.getNumBodyNodes())])
+
     def thrust_matrix(self) -> np.ndarray:
         """A(q) (6, m) of eq. (2) from DART's kinematics: columns [l_k; (I_p_k − I_p_G) × l_k]."""
         p, l = self.jet_frames()

@@ -10,39 +10,26 @@ and diagnostics — the one type that checks and reports consume.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import hashlib
+import json
+from pathlib import Path
 
 import numpy as np
 
-from controller.frames import rotation_error_angle
+from controller.frames import R_to_quat_xyzw, rotation_error_angle
 from controller.references import R_to_attitude
 from controller.laws import FlightController, Measurement, RefPoint
 from controller.model import RobotModel
 from controller.params import ControllerParams
 from plant.dart_plant import JetPlant, PlantConfig
 
+from reports.trace import Trace
 
-@dataclass
-class Trace:
-    """Per control step k (rows): t [s]; I_p_B, I_p_G, I_p_G_ref [m]; I_R_B, I_R_d (k,3,3);
-    rpy, rpy_ref [rad]; T [N]; u1 [N/s]; u2 [rad/s]; s [rad]; com_error [m]; rot_error [rad]
-    (geodesic angle between I_R_B and I_R_d); qp_status; V, Vdot, Vdot_closed, V1, V2, V3;
-    eq15_residual; residual; sv_A_B (k,6); sv_Jw (k,3); inertia_drift; Vm; bounds_active.
-    meta: scenario configuration (controller kind, joint mode, duration, ...)."""
+from .robot_model import atomic_write_text
+from .trim_search import trim_posture
 
-    meta: dict = field(default_factory=dict)
-    rows: dict = field(default_factory=dict)
-
-    def append(self, **values) -> None:
-        for k, v in values.items():
-            self.rows.setdefault(k, []).append(v)
-
-    def finish(self) -> "Trace":
-        self.rows = {k: np.asarray(v) for k, v in self.rows.items()}
-        return self
-
-    def __getitem__(self, key: str) -> np.ndarray:
-        return self.rows[key]
+#: thrust-only trim residual |A T − m g e3| [N, N m] above which the start posture is trimmed too
+START_TRIM_TOL = 1e-6
 
 
 def to_refpoint(sample) -> RefPoint:
@@ -51,12 +38,36 @@ def to_refpoint(sample) -> RefPoint:
                     sample.d_omega_d, sample.d_omega_d_dot, sample.d_omega_d_ddot)
 
 
+def _start_trim(plant, model, ref0, init, I_R_B0, s0):
+    """Place the base so the CoM starts on the reference, at rest relative to it; trim thrusts."""
+    plant.reset(I_R_B=I_R_B0, s=s0)
+    offset = ref0.I_p_G - plant.com()
+    trim = plant.trim(I_p_B=plant.state().I_p_B + offset, I_R_B=I_R_B0, s=s0,
+                      I_v_B=init.get("I_v_B", ref0.I_v_G), I_omega_B=init.get("I_omega_B"))
+    return trim, False
+
+
+def start_posture(urdf, model: RobotModel, I_R_B: np.ndarray) -> np.ndarray:
+    """A posture that hovers at base attitude I_R_B (:func:`trim_posture`), cached on disk next to
+    the URDF (the search takes seconds; the file name carries the URDF's content hash)."""
+    key = hashlib.sha256(np.round(np.asarray(I_R_B, dtype=float), 12).tobytes()).hexdigest()[:16]
+    cache = Path(urdf).with_name(f"{Path(urdf).stem}.posture-{key}.json")
+    if cache.is_file():
+        return np.array(json.loads(cache.read_text())["s"])
+    s, _, _ = trim_posture(model, I_R_B)
+    atomic_write_text(cache, json.dumps({"s": s.tolist()}))
+    return s
+
+
 def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, plant_config: PlantConfig | None = None,
-                    initial: dict | None = None) -> Trace:
+                    initial: dict | None = None, record_links: bool = True) -> Trace:
     """Fly ``reference`` (object with ``sample(t)``) for ``duration`` seconds.
 
     ``initial`` overrides the plant's initial state (keys of JetPlant.reset); by default the
-    plant starts at the home posture with trim thrusts, its CoM at the reference's CoM at t = 0.
+    plant starts at the home posture with trim thrusts, its CoM at the reference's CoM at t = 0,
+    moving with the reference's velocity. Where the home posture cannot hover at the reference's
+    start attitude (trim residual > START_TRIM_TOL), the posture is trimmed too (``start_posture``).
+    ``record_links`` adds every DART body's pose (rows link_p, link_q) for the 3D views.
     """
     plant_config = plant_config or PlantConfig()
     ratio = params.period / plant_config.dt
@@ -70,15 +81,24 @@ def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, 
     ref0 = reference.sample(0.0)
     init = dict(initial or {})
     I_R_B0 = init.get("I_R_B", ref0.I_R_d)
-    # place the base so that the CoM starts on the reference
-    plant.reset(I_R_B=I_R_B0, s=init.get("s"))
-    offset = ref0.I_p_G - plant.com()
-    trim = plant.trim(I_p_B=plant.state().I_p_B + offset, I_R_B=I_R_B0, s=init.get("s"),
-                      I_v_B=init.get("I_v_B", ref0.I_v_G), I_omega_B=init.get("I_omega_B"))
+    s0 = init.get("s")
+    trim, posture_trimmed = _start_trim(plant, model, ref0, init, I_R_B0, s0)
+    if trim.residual > START_TRIM_TOL and s0 is None:
+        # the home posture cannot hover at this attitude (task2/3 at pitch −60°): trim the posture too
+        s0 = start_posture(urdf, model, I_R_B0)
+        trim, posture_trimmed = _start_trim(plant, model, ref0, init, I_R_B0, s0)
+        posture_trimmed = True
     state = ctrl.initial_state()
     trace = Trace(meta=dict(controller=params.kind, joint_mode=plant_config.joint_mode, duration_s=duration,
                             period_s=params.period, dt_s=plant_config.dt, trim_T=trim.T.tolist(),
-                            trim_residual=trim.residual))
+                            trim_residual=trim.residual, posture_trimmed=posture_trimmed,
+                            scenario=getattr(reference, "name", "?"), joint_names=list(model.joint_names),
+                            jet_names=[j.name for j in model.jets],
+                            T_max=[j.T_max for j in model.jets], T_min=[j.T_min for j in model.jets],
+                            u1_max=params.u1_max, u2_max=params.u2_max, c0=params.c0, c1=params.c1, c2=params.c2))
+    if record_links:
+        names, parents = plant.link_names()
+        trace.meta.update(link_names=names, link_parents=parents)
     n_steps = int(round(duration / params.period))
     for k in range(n_steps + 1):
         t = k * params.period
@@ -87,7 +107,14 @@ def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, 
         ref = to_refpoint(sample)
         meas = Measurement(ps.I_p_B, ps.I_R_B, ps.I_v_B, ps.I_omega_B, ps.s, ps.ds, ps.T)
         u1, u2, state, d = ctrl.step(state, meas, ref)
+        jet_p, jet_l = plant.jet_frames()
+        if record_links:
+            X = plant.link_transforms()
+            trace.append(link_p=X[:, :3, 3], link_q=np.array([R_to_quat_xyzw(x[:3, :3]) for x in X]))
         trace.append(
+            I_v_B=ps.I_v_B, I_omega_B=ps.I_omega_B, ds=ps.ds, I_v_G=plant.com_velocity(), I_v_G_ref=sample.I_v_G,
+            jet_p=jet_p, jet_l=jet_l, omega_d=sample.d_omega_d, eq20_residual=d.residual,
+            h_tilde_w=d.h_tilde_w, h_tilde_w_dot=d.h_tilde_w_dot, skv=d.skv,
             t=t, I_p_B=ps.I_p_B, I_p_G=plant.com(), I_p_G_ref=sample.I_p_G, I_R_B=ps.I_R_B, I_R_d=sample.I_R_d,
             rpy=R_to_attitude(ps.I_R_B), rpy_ref=sample.rpy, T=ps.T, u1=u1, u2=u2, s=ps.s, com_error=d.com_error,
             rot_error=rotation_error_angle(ps.I_R_B, sample.I_R_d), qp_status=d.qp_status, V=d.V, Vdot=d.Vdot,
