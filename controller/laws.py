@@ -54,12 +54,16 @@ class Measurement:
 @dataclass(frozen=True)
 class ControllerState:
     """Integrator state. I_lin: ∫ h̃_l dt [kg m] (eq. 4a/19a); G_B_I0: ^{G[B]}I_0 [kg m²] (eq. 15),
-    frozen at the first step (None before it); u_prev: last QP solution (u1, u2) for the safe input."""
+    frozen at the first step (None before it); u_prev: last applied (u1, u2) for the safe input;
+    qp_x, qp_y: last OSQP primal/dual solution, the next solve's warm start (None: cold start).
+    Every field is a float array (or None, or the int ``steps``): the state serializes losslessly."""
 
     I_lin: np.ndarray
     G_B_I0: np.ndarray | None
     u_prev: np.ndarray
     steps: int = 0
+    qp_x: np.ndarray | None = None
+    qp_y: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -343,7 +347,7 @@ class FlightController:
                         h_tilde_w=err.h_tilde, h_tilde_w_dot=err.h_tilde_dot, skv=err.skv,
                         eq15_residual=float(np.linalg.norm(h_B - I0 @ omega)))
 
-        res = self.qp.solve(H, g, C, l, u)
+        res = self.qp.solve(H, g, C, l, u, state.qp_x, state.qp_y)
         if res.ok:
             x = res.x
             u1, u2 = to_u(x)
@@ -376,5 +380,6 @@ class FlightController:
         )
         # (4a)/(19a) İ_l = h̃_l, explicit Euler at the control rate
         new_state = ControllerState(I_lin=state.I_lin + p.period * h_t[:3], G_B_I0=state.G_B_I0,
-                                    u_prev=np.concatenate([u1, u2]), steps=state.steps + 1)
+                                    u_prev=np.concatenate([u1, u2]), steps=state.steps + 1,
+                                    qp_x=res.x if res.ok else state.qp_x, qp_y=res.y if res.ok else state.qp_y)
         return u1, u2, new_state, diag

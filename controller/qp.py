@@ -4,7 +4,10 @@
 
 H (dense, upper triangle kept) and C have a FIXED sparsity pattern chosen at construction
 (every entry of H's upper triangle; C's pattern given by a mask), so OSQP is set up once and
-then only updated and warm-started. A solver failure never raises: :meth:`DenseQP.solve`
+then only updated and warm-started. Each solve starts from rho = RHO0 and the warm start given
+by the caller (the previous solution, carried in the controller state), so the result is a
+pure function of (H, g, C, l, u, warm start): two solvers with different histories agree bit
+for bit, and an FMU state restore reproduces the run. A solver failure never raises: :meth:`DenseQP.solve`
 returns ``ok = False`` with OSQP's status and the caller applies its safe input.
 """
 
@@ -32,6 +35,10 @@ class QPResult:
     y: np.ndarray | None = None
 
 
+#: OSQP's step size at the start of every solve (OSQP's default); adaptive rho may change it within a solve
+RHO0 = 0.1
+
+
 class DenseQP:
     """An OSQP problem of fixed size and pattern, updated every control step."""
 
@@ -52,7 +59,9 @@ class DenseQP:
         self._eps, self._max_iter = eps, max_iter
         self._solver = None
 
-    def solve(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, l: np.ndarray, u: np.ndarray) -> QPResult:
+    def solve(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, l: np.ndarray, u: np.ndarray,
+              x0: np.ndarray | None = None, y0: np.ndarray | None = None) -> QPResult:
+        """Solve from the warm start (x0, y0) (zeros if None)."""
         Px = H[self._P_rows, self._P_cols]
         Cx = C[self._C_rows, self._C_cols]
         t0 = time.perf_counter()
@@ -65,9 +74,12 @@ class DenseQP:
                 Cm.data = Cx
                 self._solver.setup(P, g, Cm, l, u, eps_abs=self._eps, eps_rel=self._eps, max_iter=self._max_iter,
                                    polishing=False, verbose=False, warm_starting=True, adaptive_rho=True,
-                                   scaling=25, check_termination=5)
+                                   scaling=25, check_termination=5, rho=RHO0)
             else:
                 self._solver.update(Px=Px, Ax=Cx, q=g, l=l, u=u)
+                self._solver.update_settings(rho=RHO0)
+            self._solver.warm_start(x=np.zeros(self.n) if x0 is None else x0,
+                                    y=np.zeros(self.m) if y0 is None else y0)
             res = self._solver.solve(raise_error=False)
         except Exception as exc:  # OSQP raises on invalid data (e.g. NaN); never propagate
             return QPResult(None, False, f"osqp error: {exc}", 0, time.perf_counter() - t0)

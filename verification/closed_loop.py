@@ -29,7 +29,7 @@ from .robot_model import atomic_write_text
 from .trim_search import trim_posture
 
 #: thrust-only trim residual |A T − m g e3| [N, N m] above which the start posture is trimmed too
-START_TRIM_TOL = 1e-6
+START_TRIM_TOL = 1e-3
 
 
 def to_refpoint(sample) -> RefPoint:
