@@ -55,7 +55,8 @@ class Measurement:
 class ControllerState:
     """Integrator state. I_lin: ∫ h̃_l dt [kg m] (eq. 4a/19a); G_B_I0: ^{G[B]}I_0 [kg m²] (eq. 15),
     frozen at the first step (None before it); u_prev: last applied (u1, u2) for the safe input;
-    qp_x, qp_y: last OSQP primal/dual solution, the next solve's warm start (None: cold start).
+    qp_x, qp_y, qp_rho: last OSQP primal/dual solution and rho estimate, the next solve's warm
+    start (None: cold start).
     Every field is a float array (or None, or the int ``steps``): the state serializes losslessly."""
 
     I_lin: np.ndarray
@@ -64,6 +65,7 @@ class ControllerState:
     steps: int = 0
     qp_x: np.ndarray | None = None
     qp_y: np.ndarray | None = None
+    qp_rho: float | None = None
 
 
 @dataclass(frozen=True)
@@ -210,12 +212,13 @@ class FlightController:
         self.T_max = np.array([j.T_max for j in model.jets])
         self._K_tilde = params.K_tilde
         nx = m + n
-        mask = np.zeros((nx, nx), dtype=bool)
-        mask[:m, :m] = np.eye(m, dtype=bool)
-        if params.kind == "task-based":
+        self._u2_form = params.kind == "task-based" and params.qp_form == "u2"
+        mask = np.zeros((nx + 3 * self._u2_form, nx), dtype=bool)
+        mask[:nx, :nx] = np.eye(nx, dtype=bool)
+        if params.kind == "task-based" and params.qp_form == "u3":
             mask[m:, m:] = True  # rows of N_ω^s (dense)
-        else:
-            mask[m:, m:] = np.eye(n, dtype=bool)
+        if self._u2_form:
+            mask[nx:, m:] = True  # (16) as J̄_ω^s (u2 − u2_bias) = 0
         self.qp = DenseQP(nx, mask, params.qp_eps, params.qp_max_iter)
 
     def initial_state(self) -> ControllerState:
@@ -326,28 +329,47 @@ class FlightController:
                 (sigma + lam_bias + gam_bias)[:3],
                 (lam_bias + k.Lambda_b @ v_B)[3:] - hddot_I,
             ])
-            B_bar = np.vstack([(k.Lambda_s @ N + Kt @ k.J_h_s @ N)[:3], (k.Lambda_s @ N)[3:]])
+            # B̄ = B̄' N with B̄' = [[1 0](Λ_s + K̃ J_h^s); [0 1] Λ_s]
+            B_pre = np.vstack([(k.Lambda_s + Kt @ k.J_h_s)[:3], k.Lambda_s[3:]])
+            B_bar = B_pre @ N
             M_task = np.hstack([k.A, B_bar])
             c_task = sigma_bar
-            # (7) over (u1, u3), with u2 = u2_bias + N u3 in the postural and regularisation terms
-            H = 2.0 * p.lambda_m * M_task.T @ M_task
-            H[:m, :m] += 2.0 * p.W
-            H[m:, m:] += 2.0 * (p.lambda_p + p.lambda_s) * N.T @ N + 2e-8 * np.eye(n)  # tiny: min-norm u3
-            g = 2.0 * p.lambda_m * M_task.T @ c_task
-            g[m:] += 2.0 * N.T @ ((p.lambda_p + p.lambda_s) * u2_bias - p.lambda_p * p_post)
-            C = np.zeros((m + n, m + n))
-            C[:m, :m] = np.eye(m)
-            C[m:, m:] = N
-            l = np.concatenate([lb1, lb2 - u2_bias])
-            u = np.concatenate([ub1, ub2 - u2_bias])
-            to_u = lambda x: (x[:m], u2_bias + N @ x[m:])  # noqa: E731
+            if self._u2_form:
+                # (7) over (u1, u2): σ̄ + A u1 + B̄ u3 = σ̄ − B̄' u2_bias + A u1 + B̄' u2 for u2 = u2_bias + N u3
+                M2 = np.hstack([k.A, B_pre])
+                c2 = sigma_bar - B_pre @ u2_bias
+                H = 2.0 * p.lambda_m * M2.T @ M2
+                H[:m, :m] += 2.0 * p.W
+                H[m:, m:] += 2.0 * (p.lambda_p + p.lambda_s) * np.eye(n)
+                g = 2.0 * p.lambda_m * M2.T @ c2
+                g[m:] += -2.0 * p.lambda_p * p_post
+                C = np.zeros((m + n + 3, m + n))
+                C[:m + n, :m + n] = np.eye(m + n)
+                C[m + n:, m:] = Jbar
+                e16 = Jbar @ u2_bias
+                l = np.concatenate([lb1, lb2, e16])
+                u = np.concatenate([ub1, ub2, e16])
+                to_u = lambda x: (x[:m], x[m:])  # noqa: E731
+            else:
+                # (7) over (u1, u3), with u2 = u2_bias + N u3 in the postural and regularisation terms
+                H = 2.0 * p.lambda_m * M_task.T @ M_task
+                H[:m, :m] += 2.0 * p.W
+                H[m:, m:] += 2.0 * (p.lambda_p + p.lambda_s) * N.T @ N + 2e-8 * np.eye(n)  # tiny: min-norm u3
+                g = 2.0 * p.lambda_m * M_task.T @ c_task
+                g[m:] += 2.0 * N.T @ ((p.lambda_p + p.lambda_s) * u2_bias - p.lambda_p * p_post)
+                C = np.zeros((m + n, m + n))
+                C[:m, :m] = np.eye(m)
+                C[m:, m:] = N
+                l = np.concatenate([lb1, lb2 - u2_bias])
+                u = np.concatenate([ub1, ub2 - u2_bias])
+                to_u = lambda x: (x[:m], u2_bias + N @ x[m:])  # noqa: E731
             # Lemma 1's V (21) and V̇ (22)/(23); h̃̈ = commanded (17c)
             ly = lyapunov(err, I0, p.c0, p.c1, omega - ref.omega_d, hddot_star - I0 @ ref.omega_d_ddot)
             lyap = dict(V=ly.V, V1=ly.V1, V2=ly.V2, V3=ly.V3, Vdot=ly.Vdot, Vdot_closed=ly.Vdot_closed,
                         h_tilde_w=err.h_tilde, h_tilde_w_dot=err.h_tilde_dot, skv=err.skv,
                         eq15_residual=float(np.linalg.norm(h_B - I0 @ omega)))
 
-        res = self.qp.solve(H, g, C, l, u, state.qp_x, state.qp_y)
+        res = self.qp.solve(H, g, C, l, u, state.qp_x, state.qp_y, state.qp_rho)
         if res.ok:
             x = res.x
             u1, u2 = to_u(x)
@@ -363,12 +385,13 @@ class FlightController:
         if p.kind == "momentum-based":
             residual = float(np.linalg.norm(sigma + k.A @ u1 + B @ u2))
         else:
-            u3 = x[m:] if x is not None else np.linalg.lstsq(N, u2 - u2_bias, rcond=None)[0]
-            residual = float(np.linalg.norm(sigma_bar + k.A @ u1 + B_bar @ u3))
+            # (20) at the applied input: B̄ u3 = B̄' N u3 = B̄' (u2 − u2_bias) for u2 in u2_bias + range(N)
+            residual = float(np.linalg.norm(sigma_bar + k.A @ u1 + B_pre @ (N @ (u2 - u2_bias))))
         sv_AB = np.linalg.svd(M_task, compute_uv=False)
         # a bound is active when its OSQP dual is nonzero (the constraint changes the optimum);
         # on a QP failure the safe input is reported as bound-limited
-        active = True if res.y is None else bool(np.any(np.abs(res.y) > ACTIVE_DUAL_TOL * (1.0 + np.abs(g).max())))
+        active = True if res.y is None else \
+            bool(np.any(np.abs(res.y[:m + n]) > ACTIVE_DUAL_TOL * (1.0 + np.abs(g).max())))  # box rows only
         # Momentum-based Lyapunov function V_m = ½ Iᵀ K_P I + ½|h̃|² + ½ ξ̃ᵀ K_O ξ̃, ξ̃ = h̃̇ + K_D h̃ + K_P I
         xi = h_t_dot + p.K_D @ h_t + p.K_P @ I_full
         Vm = 0.5 * float(I_full @ p.K_P @ I_full + h_t @ h_t + xi @ p.K_O @ xi)
@@ -381,5 +404,6 @@ class FlightController:
         # (4a)/(19a) İ_l = h̃_l, explicit Euler at the control rate
         new_state = ControllerState(I_lin=state.I_lin + p.period * h_t[:3], G_B_I0=state.G_B_I0,
                                     u_prev=np.concatenate([u1, u2]), steps=state.steps + 1,
-                                    qp_x=res.x if res.ok else state.qp_x, qp_y=res.y if res.ok else state.qp_y)
+                                    qp_x=res.x if res.ok else state.qp_x, qp_y=res.y if res.ok else state.qp_y,
+                                    qp_rho=res.rho if res.ok else state.qp_rho)
         return u1, u2, new_state, diag

@@ -19,6 +19,7 @@ CONTROLLER_KINDS = ("task-based", "momentum-based")
 C1_INERTIA = ("I0", "paper")  # which inertia multiplies c1 in (18a)
 MAPPING = ("exact", "paper")  # ^{G[B]}ḧ* -> ^{G[I]}ḧ* (Remark after eq. 20)
 EQ16_OMEGA = ("momentum", "measured")  # which ^Bω_B enters (16)
+QP_FORM = ("u2", "u3")  # variables of the task-based QP (7): (u1, u2) + 3 equality rows, or (u1, u3)
 
 #: reference postural gain, CONTROLLED joint order: torso 3, left arm 5, right arm 5, legs 6+6
 _POSTURAL = 0.1 * np.array([10, 10, 10] + [5, 5, 5, 10, 1] * 2 + [10] * 12, dtype=float)
@@ -70,6 +71,11 @@ class ControllerParams:
     pinv_damping:  damping ε of (J̄_ω^s)† = J̄ᵀ(J̄J̄ᵀ + ε² 1_3)⁻¹ [kg m²/...]; 0 = exact pseudo-inverse.
     joint_limit_margin: joints are kept this far inside their limits by the u2 bounds [rad].
     qp_eps:        OSQP absolute and relative tolerance.  qp_max_iter: OSQP iteration cap.
+    qp_form:       task-based QP variables. ``u3`` as printed: (u1, u3) with u2 = u2_bias + N u3
+                   (the 25x25 N makes the constraint matrix dense). ``u2`` (default): the same QP
+                   over (u1, u2) with (16) as three equality rows J̄_ω^s (u2 − u2_bias) = 0, whose
+                   solutions are exactly u2_bias + range(N) (N projects onto the null space of
+                   J̄_ω^s): same minimiser u2, sparse constraints, far fewer OSQP iterations.
     """
 
     kind: str = "task-based"
@@ -91,6 +97,7 @@ class ControllerParams:
     c1_inertia: str = "I0"
     mapping: str = "exact"
     eq16_omega: str = "momentum"
+    qp_form: str = "u2"
     pinv_damping: float = 0.0
     joint_limit_margin: float = 0.02
     qp_eps: float = 1e-6
@@ -103,6 +110,8 @@ class ControllerParams:
             raise ValueError(f"ControllerParams: field 'c1_inertia' = {self.c1_inertia!r}; expected one of {C1_INERTIA}")
         if self.mapping not in MAPPING:
             raise ValueError(f"ControllerParams: field 'mapping' = {self.mapping!r}; expected one of {MAPPING}")
+        if self.qp_form not in QP_FORM:
+            raise ValueError(f"ControllerParams: field 'qp_form' = {self.qp_form!r}; expected one of {QP_FORM}")
         if self.eq16_omega not in EQ16_OMEGA:
             raise ValueError(f"ControllerParams: field 'eq16_omega' = {self.eq16_omega!r}; expected one of {EQ16_OMEGA}")
         p = _positive("period", self.period)

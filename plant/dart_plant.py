@@ -29,6 +29,19 @@ import dartpy as dart
 import numpy as np
 
 GRAVITY = 9.81  # [m/s²] along -I_z
+
+
+class PlantDiverged(RuntimeError):
+    """The simulated state became non-finite (or absurdly large): the run cannot continue.
+    ``t`` is the simulation time [s] of the first bad physics step."""
+
+    def __init__(self, t: float, what: str):
+        super().__init__(f"plant diverged at t = {t:.3f} s: {what}")
+        self.t = t
+
+
+#: |generalized velocity| above which the state counts as diverged [rad/s, m/s]
+DIVERGED_VELOCITY = 1e4
 JOINT_MODES = ("ideal", "torque")
 
 
@@ -286,6 +299,10 @@ class JetPlant:
                 self._apply_velocities(u2)
             self.world.step()
             self.steps += 1
+            v = self.skel.getVelocities()
+            if not (np.all(np.isfinite(v)) and np.abs(v).max() < DIVERGED_VELOCITY):
+                raise PlantDiverged(self.steps * dt, "non-finite or |velocity| >= "
+                                    f"{DIVERGED_VELOCITY:g} in DART's generalized velocities")
             self.rate_saturations += saturated
             np.clip(self.T + rate * dt, self._T_min, self._T_max, out=self.T)
 

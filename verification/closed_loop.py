@@ -21,7 +21,7 @@ from controller.references import R_to_attitude
 from controller.laws import FlightController, Measurement, RefPoint
 from controller.model import RobotModel
 from controller.params import ControllerParams
-from plant.dart_plant import JetPlant, PlantConfig
+from plant.dart_plant import JetPlant, PlantConfig, PlantDiverged
 
 from reports.trace import Trace
 
@@ -68,6 +68,8 @@ def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, 
     moving with the reference's velocity. Where the home posture cannot hover at the reference's
     start attitude (trim residual > START_TRIM_TOL), the posture is trimmed too (``start_posture``).
     ``record_links`` adds every DART body's pose (rows link_p, link_q) for the 3D views.
+    A run whose plant diverges stops there: meta['diverged'] = {t, reason} (else None) and the
+    trace holds the steps up to it.
     """
     plant_config = plant_config or PlantConfig()
     ratio = params.period / plant_config.dt
@@ -123,5 +125,11 @@ def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, 
             bounds_active=d.u_bounds_active, qp_iterations=d.qp_iterations, qp_solve_time_s=d.qp_solve_time_s,
         )
         if k < n_steps:
-            plant.advance(u1, u2, n_sub)
+            try:
+                plant.advance(u1, u2, n_sub)
+            except PlantDiverged as exc:
+                # the trace so far is the evidence: keep it, mark the run as diverged
+                trace.meta["diverged"] = {"t": exc.t, "reason": str(exc)}
+                break
+    trace.meta.setdefault("diverged", None)
     return trace.finish()

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from controller.frames import rpy_to_R
+from controller.frames import rpy_to_R, skew
 from controller.laws import FlightController, Measurement, RefPoint, damped_pinv
 from controller.params import ControllerParams
 from plant.dart_plant import JetPlant
@@ -135,3 +135,79 @@ def test_nan_measurement_is_rejected(urdf, model):
     meas = dataclasses.replace(measure(plant), ds=np.r_[np.nan, np.zeros(model.n - 1)])
     with pytest.raises(ValueError, match=r"measurement 'ds': element 0 = nan"):
         ctrl.step(ctrl.initial_state(), meas, hover_ref(plant.com()))
+
+
+def test_eq20_is_eq19c_and_19d_at_the_qp_solution(urdf, model):
+    """(20)'s residual σ̄ + A u1 + B̄ u3 is (19c) (linear rows of σ + A u1 + B u2 of (5) with u2
+    of (16)) stacked on (19d) (A u1 + Λ_b v_B + Λ_s u2 − ^{G[I]}ḧ*, angular rows): both
+    recomputed here from the model's quantities, independently of the controller's σ̄ and B̄,
+    so (20) holds exactly when (19c)–(19d) do."""
+    plant = JetPlant(urdf)
+    trim = plant.trim(I_p_B=np.array([0.0, 0.0, 5.0]))  # level: the home posture's trim is exact
+    st = plant.state()
+    rng = np.random.default_rng(3)
+    plant.reset(I_p_B=st.I_p_B, I_R_B=st.I_R_B, s=st.s, I_omega_B=0.01 * rng.standard_normal(3),
+                ds=0.005 * rng.standard_normal(plant.n), T=trim.T)
+    meas = measure(plant)
+    p = ControllerParams()
+    ctrl = FlightController(model, p)
+    R_d = meas.I_R_B @ rpy_to_R(0.002, -0.001, 0.0015)
+    ref = RefPoint(plant.com() + np.array([0.002, 0.0, -0.002]), np.array([0.01, 0.0, 0.0]), Z3, Z3, R_d,
+                   np.array([0.0, 0.0, 0.01]), Z3, Z3)
+    u1, u2, state, d = ctrl.step(ctrl.initial_state(), meas, ref)
+    u2_qp = u2
+    assert d.qp_status == 0 and not d.u_bounds_active, d.qp_status_text
+    k = model.evaluate(meas.I_p_B, meas.I_R_B, meas.s, meas.nu, meas.T)
+    R, T, v_B = meas.I_R_B, meas.T, meas.nu[:6]
+    mass = model.mass
+    h_d = np.concatenate([mass * ref.I_v_G, Z3])
+    h_d_dot = np.concatenate([mass * ref.I_a_G, Z3])
+    h_t_dot = k.A @ T - model.gravity_wrench() - h_d_dot
+    I_full = np.zeros(6)  # first step: ∫h̃ = 0
+    Kt = p.K_P + p.K_D + np.linalg.inv(p.K_O)
+    sigma = (k.Lambda_b + Kt @ k.J_h_B) @ v_B + (p.K_D + np.eye(6)) @ h_t_dot + p.K_P @ I_full - Kt @ h_d
+    B = k.Lambda_s + Kt @ k.J_h_s
+    # u2 projected on (16) exactly (OSQP meets J̄ u2 = 0 to its tolerance only; u2_bias = 0 here)
+    J = k.Jbar_w_s
+    u2 = (np.eye(model.n) - np.linalg.pinv(J) @ J) @ u2
+    lin = (sigma + k.A @ u1 + B @ u2)[:3]  # (19c)
+    # (18a) with I_0 = ^{G[B]}I at this first step, and the exact mapping to G[I]
+    I0 = k.G_B_Ilock
+    P = np.linalg.inv(I0)
+    omega = R.T @ meas.I_omega_B
+    h_B = R.T @ k.G_I_h[3:]
+    hdot_B = R.T @ (k.A[3:] @ T) - np.cross(omega, h_B)
+    E = R_d.T @ R
+    skv = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    Ed = E @ skew(omega) - skew(ref.omega_d) @ E
+    skv_dot = 0.5 * np.array([Ed[2, 1] - Ed[1, 2], Ed[0, 2] - Ed[2, 0], Ed[1, 0] - Ed[0, 1]])
+    ht, ht_dot = h_B - I0 @ ref.omega_d, hdot_B
+    hdd_B = -(np.eye(3) + p.c0 * P) @ ht_dot - p.c1 * P @ ht - skv_dot - p.c0 * P @ skv
+    W = skew(omega)
+    hdd_I = R @ (hdd_B + 2 * W @ hdot_B + skew(P @ hdot_B) @ h_B + W @ W @ h_B)
+    ang = (k.A @ u1 + k.Lambda_b @ v_B + k.Lambda_s @ u2)[3:] - hdd_I  # (19d)
+    # the two residual vectors are the same vector: their norms agree to rounding, and the
+    # (small, non-zero: the QP trades the task against the postural and |u2|² terms) residual
+    # is tiny against the terms it balances
+    np.testing.assert_allclose(np.linalg.norm(np.concatenate([lin, ang])), d.residual, rtol=1e-9)
+    scale = np.linalg.norm(sigma[:3]) + np.linalg.norm(hdd_I)
+    assert d.residual < 1e-3 * scale, (d.residual, scale)
+    # and the controller's u2 met (16) J̄ u2 = (I_0 − ^{G[B]}I) ω = 0 to OSQP's tolerance
+    assert np.linalg.norm(J @ u2_qp) < 1e-5, np.linalg.norm(J @ u2_qp)
+
+
+def test_qp_forms_u2_and_u3_give_the_same_input(urdf, model):
+    """The QP over (u1, u2) with (16) as equality rows and the paper's QP over (u1, u3) have the
+    same minimiser (up to OSQP's tolerance), from a state where I_0 ≠ ^{G[B]}I (u2_bias ≠ 0)."""
+    plant = perturbed_plant(urdf, seed=4)
+    meas = measure(plant)
+    k0 = model.evaluate(meas.I_p_B, meas.I_R_B, meas.s)
+    out = {}
+    for form in ("u2", "u3"):
+        ctrl = FlightController(model, ControllerParams(qp_form=form, qp_eps=1e-9, qp_max_iter=100000))
+        state = dataclasses.replace(ctrl.initial_state(), G_B_I0=k0.G_B_Ilock + np.diag([0.02, -0.02, 0.01]))
+        u1, u2, _, d = ctrl.step(state, meas, hover_ref(plant.com() + 0.01))
+        assert d.qp_status == 0, d.qp_status_text
+        out[form] = (u1, u2, d.residual)
+    np.testing.assert_allclose(out["u2"][0], out["u3"][0], atol=1e-4)
+    np.testing.assert_allclose(out["u2"][1], out["u3"][1], atol=1e-6)
