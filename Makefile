@@ -18,8 +18,8 @@ install: $(STAMP)
 
 verify: $(STAMP)
 	$(BIN)/jetcub model info
-	$(BIN)/jetcub simulate hover --duration 2 --out $(OUT)
-	$(BIN)/jetcub simulate hover --duration 2 --joint-mode torque --out $(OUT)/torque
+	$(BIN)/jetcub simulate hover --controller none --duration 2 --out $(OUT)
+	$(BIN)/jetcub simulate hover --controller none --duration 2 --joint-mode torque --out $(OUT)/torque
 
 test: $(STAMP)
 	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest

@@ -71,7 +71,8 @@ class ControllerState:
 @dataclass(frozen=True)
 class RefPoint:
     """The reference at one instant (see controller/references.py): CoM position, velocity,
-    acceleration, jerk (I) and R_d with ω_d, ω̇_d, ω̈_d in the desired body frame."""
+    acceleration, jerk (I) and R_d with ω_d, ω̇_d, ω̈_d in the desired body frame; optionally a
+    time-varying postural reference s_r (else the constant ControllerParams.s_r)."""
 
     I_p_G: np.ndarray
     I_v_G: np.ndarray
@@ -81,6 +82,7 @@ class RefPoint:
     omega_d: np.ndarray
     omega_d_dot: np.ndarray
     omega_d_ddot: np.ndarray
+    s_r: np.ndarray | None = None  # postural reference (6) [rad] at this instant; None: ControllerParams.s_r
 
 
 @dataclass(frozen=True)
@@ -278,7 +280,8 @@ class FlightController:
         # (5) σ = (Λ_b + K̃ J_h^B) v_B + (K_D + 1) h̃̇ + K_P I − ḧ_d − K̃ h_d,  B = Λ_s + K̃ J_h^s
         sigma = (k.Lambda_b + Kt @ k.J_h_B) @ v_B + (p.K_D + np.eye(6)) @ h_t_dot + p.K_P @ I_full - h_d_ddot - Kt @ h_d
         B = k.Lambda_s + Kt @ k.J_h_s
-        p_post = -p.K_P_postural * (meas.s - self.s_r)  # (6)
+        s_r = self.s_r if ref.s_r is None else ref.s_r
+        p_post = -p.K_P_postural * (meas.s - s_r)  # (6)
         lb1, ub1, lb2, ub2 = self._bounds(meas)
         Jbar = k.Jbar_w_s
         sv_Jw = np.linalg.svd(Jbar, compute_uv=False)

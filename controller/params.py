@@ -21,8 +21,15 @@ MAPPING = ("exact", "paper")  # ^{G[B]}ḧ* -> ^{G[I]}ḧ* (Remark after eq. 20)
 EQ16_OMEGA = ("momentum", "measured")  # which ^Bω_B enters (16)
 QP_FORM = ("u2", "u3")  # variables of the task-based QP (7): (u1, u2) + 3 equality rows, or (u1, u3)
 
-#: reference postural gain, CONTROLLED joint order: torso 3, left arm 5, right arm 5, legs 6+6
-_POSTURAL = 0.1 * np.array([10, 10, 10] + [5, 5, 5, 10, 1] * 2 + [10] * 12, dtype=float)
+#: postural gain, CONTROLLED joint order: torso 3, left arm 5, right arm 5, legs 6+6 [1/s].
+#: The reference implementation's 0.1·diag(10; 5 5 5 10 1; 10) (momentum controller, RA-L 2018)
+#: scaled by POSTURAL_SCALE = 20: with its weights (λ_p = 1, λ_s = 50) the postural task moves u2
+#: by only λ_p/(λ_p+λ_s) ≈ 2 % of p, a ~50 s time constant; the posture then drifts in the null
+#: space of J̄_ω^s, ^{G[B]}I leaves I_0, u2_bias = J̄†(I_0 − ^{G[B]}I)ω outgrows |u2| <= 45°/s
+#: and Task 1 diverged at t ≈ 5-8 s in every variant tried. See README "Controller tuning".
+_POSTURAL_REF = 0.1 * np.array([10, 10, 10] + [5, 5, 5, 10, 1] * 2 + [10] * 12, dtype=float)
+POSTURAL_SCALE = 20.0
+_POSTURAL = POSTURAL_SCALE * _POSTURAL_REF
 
 
 def _spd(name: str, M: np.ndarray, size: int) -> np.ndarray:
@@ -56,9 +63,11 @@ class ControllerParams:
     c2:            K_Pω = c2 1_3, angular block of K_P of the momentum-based law [1/s²]. Default 50.
     K_D:           6x6 SPD [1/s]; default 2 sqrt(K_P) with K_P = blkdiag(K_P_lin, c2 1_3).
     K_O:           6x6 SPD [s]; eq. (5). Default 10 1_6.
-    K_P_postural:  diag of K_P^p (n,) [1/s], eq. (6), > 0.
-    s_r:           postural reference (n,) [rad], eq. (6); None = the robot's home posture.
+    K_P_postural:  diag of K_P^p (n,) [1/s], eq. (6), > 0. Default 20x the reference implementation's.
+    s_r:           postural reference (n,) [rad], eq. (6); None = the robot's home posture in a bare
+                   FlightController; verification's loops use the scenario's start posture.
     lambda_p, lambda_m, lambda_s: weights of eq. (7) (postural, momentum task, joint velocity).
+                   Defaults 50, 50, 5 (reference implementation: 1, 50, 50; see _POSTURAL).
     W:             4x4 SPD weight of u1 in eq. (7) [s²/N²]. Default 0.01 1_4.
     u1_max:        |u1| bound [N/s] (paper 100).  u2_max: |u2| bound [rad/s] (paper 45 deg/s).
     c0, c1:        gains of eq. (18a) [1/s], > 0. Defaults 50, 50.
@@ -86,9 +95,9 @@ class ControllerParams:
     K_O: np.ndarray = field(default_factory=lambda: 10.0 * np.eye(6))
     K_P_postural: np.ndarray = field(default_factory=lambda: _POSTURAL.copy())
     s_r: np.ndarray | None = None
-    lambda_p: float = 1.0
+    lambda_p: float = 50.0
     lambda_m: float = 50.0
-    lambda_s: float = 50.0
+    lambda_s: float = 5.0
     W: np.ndarray = field(default_factory=lambda: 0.01 * np.eye(4))
     u1_max: float = 100.0
     u2_max: float = math.radians(45.0)

@@ -3,7 +3,10 @@
 Exit codes: 0 success / every check passed, 1 a check failed, 2 usage or configuration error.
 
   jetcub model info [--robot FILE.toml] [--json]
-  jetcub simulate hover [--duration S] [--joint-mode ideal|torque] [--out DIR] [--robot FILE.toml]
+  jetcub simulate SCENARIO [--controller task-based|momentum-based|none] [--joint-mode ideal|torque]
+                  [--duration S] [--out DIR] [--robot FILE.toml]
+      SCENARIO: hover, task1, task2, task3, chirp. ``--controller none`` (hover only) is the
+      open-loop check: trim thrusts, joints held.
 """
 
 from __future__ import annotations
@@ -110,6 +113,50 @@ def simulate_hover(spec, duration: float, joint_mode: str) -> dict:
     }
 
 
+def simulate_scenario(spec, scenario: str, controller: str, joint_mode: str, duration: float | None,
+                      out: Path | None) -> dict:
+    """Closed loop (DART 1 kHz, controller 100 Hz) on a paper scenario; the paper's figures."""
+    from controller.params import ControllerParams
+    from controller.references import make_reference
+    from plant.dart_plant import PlantConfig
+
+    from .closed_loop import run_closed_loop
+    from .robot_model import urdf_path
+    from .scenarios import DURATIONS, scenario_figures
+
+    duration = DURATIONS[scenario] if duration is None else duration
+    ref = make_reference(scenario, np.array([0.0, 0.0, 5.0]))
+    t0 = time.perf_counter()
+    trace = run_closed_loop(urdf_path(spec), ref, ControllerParams(kind=controller), duration,
+                            PlantConfig(joint_mode=joint_mode), record_links=out is not None)
+    wall = time.perf_counter() - t0
+    figs = scenario_figures(trace)
+    result = {
+        "scenario": scenario, "controller": controller, "joint_mode": joint_mode, "duration_s": duration,
+        "simulated_s": float(trace["t"][-1]), "wall_s": wall, "real_time_factor": float(trace["t"][-1]) / wall,
+        "diverged": trace.meta.get("diverged"), "figures": [f.as_dict() for f in figs],
+        "passed": all(f.passed for f in figs),
+    }
+    if out is not None:
+        trace.meta["figures"] = result["figures"]
+        trace.save(out / f"{scenario}.npz")
+        result["trace"] = str(out / f"{scenario}.npz")
+    return result
+
+
+def _print_figures(result: dict) -> None:
+    print(f"{result['scenario']} ({result['controller']}, {result['joint_mode']}): {result['simulated_s']:.2f} of "
+          f"{result['duration_s']:.2f} s simulated in {result['wall_s']:.1f} s ({result['real_time_factor']:.1f}x real time)")
+    if result["diverged"]:
+        print(f"  DIVERGED: {result['diverged']['reason']}")
+    for f in result["figures"]:
+        scale, unit = (180 / np.pi, "deg") if f["unit"] == "rad" else (1.0, f["unit"])
+        first = f"  first violation t = {f['violations'][0][0]:.2f} s" if f["violations"] else ""
+        print(f"  {'PASS' if f['passed'] else 'FAIL'}  {f['id']:<20} {f['measured'] * scale:12.5g} {unit:<6} bound "
+              f"{f['bound'] * scale:.5g}  {f['statement']}{first}")
+    print(f"  -> {'PASS' if result['passed'] else 'FAIL'}")
+
+
 def _write_json(path: Path, obj: dict) -> None:
     from .robot_model import atomic_write_text
 
@@ -126,11 +173,13 @@ def build_parser() -> argparse.ArgumentParser:
     info.add_argument("--json", action="store_true", help="print JSON instead of tables")
 
     sim = sub.add_parser("simulate", help="simulate a scenario")
-    sim.add_argument("scenario", choices=["hover"], help="scenario name")
-    sim.add_argument("--duration", type=float, default=2.0, help="simulated time [s] (default 2)")
+    sim.add_argument("scenario", choices=["hover", "task1", "task2", "task3", "chirp"], help="scenario name")
+    sim.add_argument("--controller", choices=["task-based", "momentum-based", "none"], default="task-based",
+                     help="flight controller (none: open-loop hover check)")
+    sim.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the scenario's)")
     sim.add_argument("--joint-mode", choices=["ideal", "torque"], default="ideal")
     sim.add_argument("--robot", metavar="FILE.toml")
-    sim.add_argument("--out", metavar="DIR", help="write DIR/<scenario>.json")
+    sim.add_argument("--out", metavar="DIR", help="write DIR/<scenario>.json (and the trace DIR/<scenario>.npz)")
     return p
 
 
@@ -146,14 +195,20 @@ def main(argv: list[str] | None = None) -> int:
                 _print_model_info(info)
             return EXIT_OK
         if args.command == "simulate":
-            if not np.isfinite(args.duration) or args.duration <= 0:
+            if args.duration is not None and (not np.isfinite(args.duration) or args.duration <= 0):
                 raise ValueError(f"--duration = {args.duration!r}; expected a positive number of seconds")
-            result = simulate_hover(spec, args.duration, args.joint_mode)
-            print(f"hover ({args.joint_mode}): {result['duration_s']:.3f} s simulated, CoM drift "
-                  f"{1e3 * result['com_drift_m']:.4f} mm (bound 1 mm), real-time factor {result['real_time_factor']:.1f}x"
-                  f"  -> {'PASS' if result['passed'] else 'FAIL'}")
-            if args.out:
-                out = Path(args.out)
+            out = Path(args.out) if args.out else None
+            if args.controller == "none":
+                if args.scenario != "hover":
+                    raise ValueError(f"--controller none needs scenario 'hover', got {args.scenario!r}")
+                result = simulate_hover(spec, args.duration or 2.0, args.joint_mode)
+                print(f"hover ({args.joint_mode}): {result['duration_s']:.3f} s simulated, CoM drift "
+                      f"{1e3 * result['com_drift_m']:.4f} mm (bound 1 mm), real-time factor {result['real_time_factor']:.1f}x"
+                      f"  -> {'PASS' if result['passed'] else 'FAIL'}")
+            else:
+                result = simulate_scenario(spec, args.scenario, args.controller, args.joint_mode, args.duration, out)
+                _print_figures(result)
+            if out is not None:
                 _write_json(out / f"{args.scenario}.json", result)
                 print(f"wrote {out / (args.scenario + '.json')}")
             return EXIT_OK if result["passed"] else EXIT_FAIL

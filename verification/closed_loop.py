@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -32,10 +33,26 @@ from .trim_search import trim_posture
 START_TRIM_TOL = 1e-3
 
 
-def to_refpoint(sample) -> RefPoint:
+def to_refpoint(sample, s_r=None) -> RefPoint:
     """A reference sample (controller.references.RefSample) as the control law reads it."""
     return RefPoint(sample.I_p_G, sample.I_v_G, sample.I_a_G, sample.I_j_G, sample.I_R_d,
-                    sample.d_omega_d, sample.d_omega_d_dot, sample.d_omega_d_ddot)
+                    sample.d_omega_d, sample.d_omega_d_dot, sample.d_omega_d_ddot, s_r)
+
+
+class PostureSchedule:
+    """Postural reference s_r(t) scheduled on the reference pitch (our choice; the paper's s_r is
+    constant): the trimmed hover posture at the start pitch θ0 and the home posture at pitch 0,
+    blended linearly in the reference pitch clipped to [min(θ0, 0), max(θ0, 0)]. Used when the
+    scenario starts away from level (task2 goes from −60° to 0; task3 stays at −60°)."""
+
+    def __init__(self, s_start: np.ndarray, pitch_start: float, s_home: np.ndarray):
+        self.s_start, self.pitch0, self.s_home = np.asarray(s_start), float(pitch_start), np.asarray(s_home)
+
+    def __call__(self, pitch: float) -> np.ndarray:
+        if abs(self.pitch0) < 1e-9:
+            return self.s_start
+        w = float(np.clip(pitch / self.pitch0, 0.0, 1.0))  # 1 at the start pitch, 0 at level
+        return w * self.s_start + (1.0 - w) * self.s_home
 
 
 def _start_trim(plant, model, ref0, init, I_R_B0, s0):
@@ -60,7 +77,7 @@ def start_posture(urdf, model: RobotModel, I_R_B: np.ndarray) -> np.ndarray:
 
 
 def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, plant_config: PlantConfig | None = None,
-                    initial: dict | None = None, record_links: bool = True) -> Trace:
+                    initial: dict | None = None, record_links: bool = True, posture_schedule: bool = True) -> Trace:
     """Fly ``reference`` (object with ``sample(t)``) for ``duration`` seconds.
 
     ``initial`` overrides the plant's initial state (keys of JetPlant.reset); by default the
@@ -68,6 +85,7 @@ def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, 
     moving with the reference's velocity. Where the home posture cannot hover at the reference's
     start attitude (trim residual > START_TRIM_TOL), the posture is trimmed too (``start_posture``).
     ``record_links`` adds every DART body's pose (rows link_p, link_q) for the 3D views.
+    ``posture_schedule``: with a trimmed start posture, s_r follows :class:`PostureSchedule`.
     A run whose plant diverges stops there: meta['diverged'] = {t, reason} (else None) and the
     trace holds the steps up to it.
     """
@@ -79,7 +97,6 @@ def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, 
                          f"{plant_config.dt} s")
     plant = JetPlant(urdf, plant_config)
     model = RobotModel(urdf)
-    ctrl = FlightController(model, params)
     ref0 = reference.sample(0.0)
     init = dict(initial or {})
     I_R_B0 = init.get("I_R_B", ref0.I_R_d)
@@ -90,6 +107,14 @@ def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, 
         s0 = start_posture(urdf, model, I_R_B0)
         trim, posture_trimmed = _start_trim(plant, model, ref0, init, I_R_B0, s0)
         posture_trimmed = True
+    schedule = None
+    if params.s_r is None:
+        # postural reference (6) = the start posture (home, or the trimmed posture of task2/3),
+        # scheduled on the reference pitch when the start is not level
+        params = replace(params, s_r=plant.state().s)
+        if posture_trimmed and posture_schedule:
+            schedule = PostureSchedule(plant.state().s, float(ref0.rpy[1]), model.home)
+    ctrl = FlightController(model, params)
     state = ctrl.initial_state()
     trace = Trace(meta=dict(controller=params.kind, joint_mode=plant_config.joint_mode, duration_s=duration,
                             period_s=params.period, dt_s=plant_config.dt, trim_T=trim.T.tolist(),
@@ -106,7 +131,7 @@ def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, 
         t = k * params.period
         ps = plant.state()
         sample = reference.sample(min(t, reference.duration))
-        ref = to_refpoint(sample)
+        ref = to_refpoint(sample, None if schedule is None else schedule(float(sample.rpy[1])))
         meas = Measurement(ps.I_p_B, ps.I_R_B, ps.I_v_B, ps.I_omega_B, ps.s, ps.ds, ps.T)
         u1, u2, state, d = ctrl.step(state, meas, ref)
         jet_p, jet_l = plant.jet_frames()

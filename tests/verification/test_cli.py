@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from verification.cli import main
 
 
@@ -23,11 +25,26 @@ def test_model_info_table(capsys):
         assert word in out
 
 
-def test_simulate_hover_writes_result(tmp_path, capsys):
-    assert main(["simulate", "hover", "--duration", "0.5", "--out", str(tmp_path)]) == 0
+def test_simulate_open_loop_hover_writes_result(tmp_path, capsys):
+    assert main(["simulate", "hover", "--controller", "none", "--duration", "0.5", "--out", str(tmp_path)]) == 0
     result = json.loads((tmp_path / "hover.json").read_text())
     assert result["passed"] and result["com_drift_m"] < 1e-3
     assert [p.name for p in tmp_path.iterdir()] == ["hover.json"]  # no temporary left behind
+
+
+@pytest.mark.parametrize("controller", ["task-based", "momentum-based"])
+def test_simulate_closed_loop_writes_figures_and_trace(tmp_path, capsys, controller):
+    from reports.trace import Trace
+
+    assert main(["simulate", "hover", "--controller", controller, "--duration", "0.3", "--out", str(tmp_path)]) == 0
+    result = json.loads((tmp_path / "hover.json").read_text())
+    ids = {f["id"]: f for f in result["figures"]}
+    assert result["passed"] and ids["HOVER-COM"]["measured"] < 0.01 and ids["QP-OK"]["passed"]
+    trace = Trace.load(tmp_path / "hover.npz")
+    assert trace.meta["controller"] == controller and trace["t"][-1] == pytest.approx(0.3)
+    assert trace["link_p"].shape[1] == len(trace.meta["link_names"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["hover.json", "hover.npz"]
+    assert "PASS  HOVER-COM" in capsys.readouterr().out
 
 
 def test_usage_errors_exit_2(tmp_path, capsys):
