@@ -7,6 +7,10 @@ Exit codes: 0 success / every check passed, 1 a check failed, 2 usage or configu
                   [--duration S] [--out DIR] [--robot FILE.toml]
       SCENARIO: hover, task1, task2, task3, chirp. ``--controller none`` (hover only) is the
       open-loop check: trim thrusts, joints held.
+  jetcub verify [--quick] [--out DIR] [--jobs N] [--junit FILE] [--seed N]
+  jetcub report DIR            re-render DIR/report.html from saved results (no simulation)
+  jetcub explore [--examples N] [--out DIR] [--seed N]
+  jetcub fmu build [--out DIR] | jetcub fmu check [--out DIR]
 """
 
 from __future__ import annotations
@@ -25,7 +29,8 @@ EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 def _spec(args):
     from .robot_model import RobotSpec, spec_from_toml
 
-    return spec_from_toml(args.robot) if args.robot else RobotSpec()
+    robot = getattr(args, "robot", None)
+    return spec_from_toml(robot) if robot else RobotSpec()
 
 
 def model_info(spec) -> dict:
@@ -180,7 +185,33 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--joint-mode", choices=["ideal", "torque"], default="ideal")
     sim.add_argument("--robot", metavar="FILE.toml")
     sim.add_argument("--out", metavar="DIR", help="write DIR/<scenario>.json (and the trace DIR/<scenario>.npz)")
+    ver = sub.add_parser("verify", help="compute every requirement; write verdicts.json, report.html, MCAPs")
+    ver.add_argument("--quick", action="store_true", help="short horizons and fewer experiments (CI)")
+    ver.add_argument("--out", metavar="DIR", default="out/verify", help="output directory (default out/verify)")
+    ver.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores, at most 8)")
+    ver.add_argument("--junit", metavar="FILE", help="also write the requirements as JUnit XML")
+    ver.add_argument("--seed", type=int, default=20261213, help="seed of every random draw (default 20261213)")
+    ver.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+
+    rep = sub.add_parser("report", help="re-render DIR/report.html from DIR/results.json (no simulation)")
+    rep.add_argument("dir", metavar="DIR")
+
+    exp = sub.add_parser("explore", help="property-based exploration of Lemma 1 and the rank conditions")
+    exp.add_argument("--examples", type=int, default=200, help="hypothesis examples (default 200)")
+    exp.add_argument("--out", metavar="DIR", default="out/explore")
+    exp.add_argument("--seed", type=int, default=0)
+
+    fmu = sub.add_parser("fmu", help="build or check the FMUs").add_subparsers(dest="action", required=True)
+    fb = fmu.add_parser("build", help="write JetcubController.fmu and JetcubPlant.fmu")
+    fb.add_argument("--out", metavar="DIR", default="fmus/build")
+    fc = fmu.add_parser("check", help="fmpy validate_fmu and fmutool -check on both FMUs")
+    fc.add_argument("--out", metavar="DIR", default="fmus/build")
     return p
+
+
+def _positive_int(name: str, v: int | None) -> None:
+    if v is not None and v < 1:
+        raise ValueError(f"{name} = {v!r}; expected an integer >= 1")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -212,6 +243,46 @@ def main(argv: list[str] | None = None) -> int:
                 _write_json(out / f"{args.scenario}.json", result)
                 print(f"wrote {out / (args.scenario + '.json')}")
             return EXIT_OK if result["passed"] else EXIT_FAIL
+        if args.command == "verify":
+            from .campaign import default_workers
+            from .verify import print_summary, run_verify
+
+            _positive_int("--jobs", args.jobs)
+            doc = run_verify(args.out, quick=args.quick, jobs=args.jobs or default_workers(), seed=args.seed,
+                             progress=not args.no_progress, junit=args.junit)
+            print_summary(doc)
+            print(f"wrote {Path(args.out) / 'verdicts.json'}, {Path(args.out) / 'report.html'}")
+            return EXIT_OK if doc["passed"] else EXIT_FAIL
+        if args.command == "report":
+            from reports.render import render_from_dir
+
+            d = Path(args.dir)
+            if not (d / "results.json").is_file():
+                raise FileNotFoundError(f"{d / 'results.json'} does not exist; expected the output directory of "
+                                        "'jetcub verify'")
+            path = render_from_dir(d)
+            print(f"wrote {path}")
+            return EXIT_OK
+        if args.command == "explore":
+            from .explore import run_explore
+
+            _positive_int("--examples", args.examples)
+            summary = run_explore(args.examples, Path(args.out), seed=args.seed)
+            print(json.dumps(summary, indent=1, default=str)[:4000])
+            return EXIT_OK if summary.get("passed", True) else EXIT_FAIL
+        if args.command == "fmu":
+            from . import fmu_check
+
+            if args.action == "build":
+                for path in fmu_check.build(Path(args.out)):
+                    print(f"wrote {path}")
+                return EXIT_OK
+            problems = fmu_check.check(Path(args.out))
+            for name, probs in problems.items():
+                print(f"{name}: {'no problems' if not probs else str(len(probs)) + ' problem(s)'}")
+                for pr in probs:
+                    print(f"  - {pr}")
+            return EXIT_OK if not any(problems.values()) else EXIT_FAIL
     except (ValueError, FileNotFoundError) as exc:
         print(f"jetcub: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -61,6 +61,8 @@ def _violations(t: np.ndarray, value: np.ndarray, bad: np.ndarray, bound: float)
 
 def _max_figure(fid, statement, t, value, bound, unit, strict=True) -> Figure:
     value = np.asarray(value, dtype=float)
+    if value.size == 0:  # a short run that ends before the window starts
+        return Figure(fid, statement + " (window empty: run too short)", 0.0, bound, unit, [], 0)
     bad = ~np.isfinite(value) | ((value >= bound) if strict else (value > bound))
     v, n = _violations(t, value, bad, bound)
     measured = float(np.max(value)) if value.size and np.all(np.isfinite(value)) else math.nan
