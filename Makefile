@@ -1,4 +1,5 @@
-# make verify : the main job (creates .venv if missing, installs, runs the verification)
+# make verify : the main job (creates .venv if missing, installs, runs the full verification:
+#               out/verify/report.html, verdicts.json, *.mcap, junit.xml; exit 1 if a requirement fails)
 # make test   : the test suite (same environment)
 PYTHON ?= python3
 VENV   := .venv
@@ -17,9 +18,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 verify: $(STAMP)
-	$(BIN)/jetcub model info
-	$(BIN)/jetcub simulate hover --controller none --duration 2 --out $(OUT)
-	$(BIN)/jetcub simulate hover --controller none --duration 2 --joint-mode torque --out $(OUT)/torque
+	$(BIN)/jetcub verify --out $(OUT)/verify --junit $(OUT)/verify/junit.xml
 
 test: $(STAMP)
 	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest
