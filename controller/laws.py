@@ -93,7 +93,8 @@ class Diagnostics:
     residual: |σ̄ + A u1 + B̄ u3| (task) or |σ + A u1 + B u2| (momentum) at the applied input;
     sv_A_B: singular values of [A B̄] (or [A B]), descending; sv_Jw: of J̄_ω^s (3);
     V, V1, V2, V3, Vdot (eq. 22 with measured ω̃), Vdot_closed (eq. 23), h_tilde_w, h_tilde_w_dot,
-    skv (3 each, G[B]); eq15_residual |^{G[B]}h_ω − I_0 ^Bω_B|; inertia_drift |^{G[B]}I − I_0|_F;
+    skv (3 each, G[B]); eq15_residual |^{G[B]}h_ω − I_0 ^Bω_B|; G_B_h_w [kg m²/s], G_B_h_w_dot [N m]:
+    ^{G[B]}h_ω and its rate Rᵀ[0 1]A T − S(ω)h_ω (the inputs of Lemma 1's errors); inertia_drift |^{G[B]}I − I_0|_F;
     Vm (momentum-based Lyapunov function); u_bounds_active: some bound of (7b) has a nonzero OSQP dual (it changes the optimum);
     com_error: I_p_G − I_p_G^d [m].
     """
@@ -115,6 +116,8 @@ class Diagnostics:
     h_tilde_w_dot: np.ndarray
     skv: np.ndarray
     eq15_residual: float
+    G_B_h_w: np.ndarray
+    G_B_h_w_dot: np.ndarray
     inertia_drift: float
     Vm: float
     u_bounds_active: bool
@@ -287,7 +290,7 @@ class FlightController:
         sv_Jw = np.linalg.svd(Jbar, compute_uv=False)
         lyap = dict(V=np.nan, V1=np.nan, V2=np.nan, V3=np.nan, Vdot=np.nan, Vdot_closed=np.nan,
                     h_tilde_w=np.full(3, np.nan), h_tilde_w_dot=np.full(3, np.nan), skv=np.full(3, np.nan),
-                    eq15_residual=np.nan)
+                    eq15_residual=np.nan, G_B_h_w=np.full(3, np.nan), G_B_h_w_dot=np.full(3, np.nan))
         omega = R.T @ meas.I_omega_B
         I0 = state.G_B_I0
         drift = float(np.linalg.norm(k.G_B_Ilock - I0))
@@ -370,7 +373,7 @@ class FlightController:
             ly = lyapunov(err, I0, p.c0, p.c1, omega - ref.omega_d, hddot_star - I0 @ ref.omega_d_ddot)
             lyap = dict(V=ly.V, V1=ly.V1, V2=ly.V2, V3=ly.V3, Vdot=ly.Vdot, Vdot_closed=ly.Vdot_closed,
                         h_tilde_w=err.h_tilde, h_tilde_w_dot=err.h_tilde_dot, skv=err.skv,
-                        eq15_residual=float(np.linalg.norm(h_B - I0 @ omega)))
+                        eq15_residual=float(np.linalg.norm(h_B - I0 @ omega)), G_B_h_w=h_B, G_B_h_w_dot=hdot_B)
 
         res = self.qp.solve(H, g, C, l, u, state.qp_x, state.qp_y, state.qp_rho)
         if res.ok:
