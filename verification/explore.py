@@ -1,0 +1,246 @@
+"""Property-based exploration (hypothesis, the ``explore`` use of issue 5, Sec. 2–3).
+
+:func:`run_explore` runs two properties with many examples and hypothesis ``target()`` steering
+the search towards the worst cases:
+
+- ``L1-REDUCED``: a reduced-loop case (verification.strategies.reduced_cases) simulated over
+  ``horizon`` seconds; the property is the L1-REDUCED check of verification.reduced_loop
+  (V̇ ≤ 1e-9·max(1, V), (22) = (23), V̇ = dV/dt); targets: the Lemma 1 margin max V̇/V over the
+  samples where V is resolved (maximised: towards V̇ ≥ 0; the case's score), max V̇/max(1, V),
+  and log10 of the (22)/(23) disagreement.
+- ``RANK``: a robot state near home (verification.strategies.flight_states) through one step of
+  the task-based ``FlightController``; the property: σ_6([A B̄])/σ_1 ≥ 1e-3 and σ_3(J̄_ω^s) ≥ 0.1;
+  targets: −σ_6/σ_1 and −σ_3 (maximised: towards the smallest singular values).
+
+Every tried case is appended to ``<out_dir>/cases.jsonl`` (one JSON object a line: property,
+index, case, measures, passed, and the exact command that re-evaluates it); ``<out_dir>/summary.json``
+holds the worst case of each property, with its command, and whether a property was falsified.
+Hypothesis' example database lives in ``<out_dir>/hypothesis-db`` (reused by the next run).
+
+Reproduce one case (bit for bit: the case JSON stores every float exactly)::
+
+    python -m verification.explore replay <out_dir>/cases.jsonl --line N
+
+Run: ``python -m verification.explore run --examples N --out DIR [--seed S] [--horizon H]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .reduced_loop import ReducedCase, l1_margins, l1_violations, robot_inertia, rounding_floors, simulate
+
+PROPERTIES = ("L1-REDUCED", "RANK")
+RANK_RATIO_MIN = 1e-3  # σ_6([A B̄]) / σ_1, issue 5 RANK-A-BBAR
+SV_JW_MIN = 0.1  # σ_3(J̄_ω^s), issue 5 SV-JW
+
+
+# ---------------------------------------------------------------------------------------------
+# Evaluations of one case (shared by the properties and the replay)
+# ---------------------------------------------------------------------------------------------
+
+
+def evaluate_lemma1(case: ReducedCase, horizon: float, sample_dt: float = 0.02) -> dict:
+    """L1-REDUCED measures of one case (JSON-able)."""
+    run = simulate(case, horizon, sample_dt)
+    m, arrays = l1_margins(run)
+    viol = l1_violations(run, arrays, 0)
+    # the exploration margin: max V̇/V over the samples where V is resolved (V > 1e3 δV, see
+    # reduced_loop.rounding_floors); scale-free, so a zero-error case (V ≡ 0 to rounding) is not
+    # mistaken for the worst one. -1e9 when no sample is resolved.
+    dV, _, _ = rounding_floors(run)
+    res = run.V > 1e3 * dV
+    rel = float((run.Vdot[res] / run.V[res]).max()) if res.any() else -1e9
+    return dict(vdot_over_V=rel, vdot_ratio=m.vdot_ratio, vdot_ratio_t=m.vdot_ratio_t, eq22_23=m.eq22_23, dvdt=m.dvdt,
+                n_violations=len(viol), first_violation=viol[0].to_dict() if viol else None,
+                passed=not viol)
+
+
+_CTRL = {}
+
+
+def _controller():
+    """The robot model and a task-based FlightController (created once per process)."""
+    if not _CTRL:
+        from controller.laws import FlightController
+        from controller.model import RobotModel
+        from controller.params import ControllerParams
+        from verification.robot_model import urdf_path
+
+        model = RobotModel(urdf_path())
+        _CTRL["model"], _CTRL["ctrl"] = model, FlightController(model, ControllerParams())
+    return _CTRL["model"], _CTRL["ctrl"]
+
+
+def evaluate_rank(state: dict) -> dict:
+    """σ_6/σ_1 of [A B̄] (``Diagnostics.sv_A_B``) and σ(J̄_ω^s) (``Diagnostics.sv_Jw``) at a state
+    (dict of ``Measurement`` fields), from one step of the task-based FlightController."""
+    from controller.laws import Measurement, RefPoint
+
+    model, ctrl = _controller()
+    st = {k: np.asarray(v, dtype=float) for k, v in state.items()}
+    k = model.evaluate(st["I_p_B"], st["I_R_B"], st["s"])
+    z = np.zeros(3)
+    ref = RefPoint(k.I_p_G, z, z, z, st["I_R_B"], z, z, z)
+    _, _, _, d = ctrl.step(ctrl.initial_state(), Measurement(**st), ref)
+    ratio = float(d.sv_A_B[-1] / d.sv_A_B[0])
+    sv3 = float(d.sv_Jw[-1])
+    return dict(sv_A_B=d.sv_A_B.tolist(), ratio=ratio, sv_Jw=d.sv_Jw.tolist(), sv3=sv3,
+                passed=bool(ratio >= RANK_RATIO_MIN and sv3 >= SV_JW_MIN))
+
+
+def _state_json(state: dict) -> dict:
+    return {k: np.asarray(v, dtype=float).tolist() for k, v in state.items()}
+
+
+# ---------------------------------------------------------------------------------------------
+# Exploration
+# ---------------------------------------------------------------------------------------------
+
+
+def _command(path: Path, line: int) -> str:
+    return f"python -m verification.explore replay {path} --line {line}"
+
+
+def run_explore(n_examples: int, out_dir, seed: int | None = 0, horizon: float = 2.0,
+                properties=PROPERTIES) -> dict:
+    """Explore ``properties`` with ``n_examples`` hypothesis examples each; write
+    ``cases.jsonl`` and ``summary.json`` under ``out_dir`` and return the summary (JSON-able).
+
+    ``seed`` fixes hypothesis' random choices (None: hypothesis' own randomness); the example
+    database under ``out_dir`` is replayed first, so a second run also revisits the failures
+    and targets of the first."""
+    from hypothesis import HealthCheck, Phase, given, settings, target
+    from hypothesis import seed as hseed
+    from hypothesis.database import DirectoryBasedExampleDatabase
+
+    from .strategies import flight_states, reduced_cases
+
+    if n_examples < 1:
+        raise ValueError(f"run_explore: n_examples = {n_examples!r}; expected >= 1")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cases_path = out / "cases.jsonl"
+    cases_path.write_text("")
+    db = DirectoryBasedExampleDatabase(str(out / "hypothesis-db"))
+    cfg = settings(max_examples=n_examples, deadline=None, database=db, print_blob=True, derandomize=False,
+                   phases=[Phase.explicit, Phase.reuse, Phase.generate, Phase.target, Phase.shrink],
+                   suppress_health_check=list(HealthCheck))
+    line = [0]
+    worst: dict = {}
+    counts: dict = {p: 0 for p in properties}
+
+    def record(prop: str, case_json: dict, measures: dict, score: float) -> None:
+        line[0] += 1
+        rec = dict(property=prop, index=line[0], case=case_json, measures=measures, passed=measures["passed"],
+                   score=score, command=_command(cases_path, line[0]))
+        if prop == "L1-REDUCED":
+            rec["horizon_s"] = horizon
+        with cases_path.open("a") as f:
+            f.write(json.dumps(rec) + "\n")
+        counts[prop] += 1
+        if prop not in worst or score > worst[prop]["score"]:
+            worst[prop] = rec
+
+    def decorate(fn):
+        return hseed(seed)(fn) if seed is not None else fn
+
+    summary = dict(n_examples=n_examples, seed=seed, horizon_s=horizon, cases=str(cases_path), properties={})
+    I_ref = robot_inertia()
+    t0 = time.time()
+    if "L1-REDUCED" in properties:
+        @cfg
+        @given(reduced_cases(I_ref))
+        def lemma1(case):
+            m = evaluate_lemma1(case, horizon)
+            # Lemma 1 margin: max V̇/V (resolved samples) — V̇ ≤ 0 holds iff it is ≤ 0
+            target(m["vdot_over_V"], label="max Vdot/V")
+            target(m["vdot_ratio"], label="max Vdot/max(1,V)")
+            target(math.log10(m["eq22_23"] + 1e-300), label="log10 |Vdot22-Vdot23| rel")
+            record("L1-REDUCED", case.to_dict(), m, m["vdot_over_V"])
+            assert m["passed"], m["first_violation"]
+
+        summary["properties"]["L1-REDUCED"] = _run(decorate(lemma1))
+    if "RANK" in properties:
+        model, _ = _controller()
+
+        @cfg
+        @given(flight_states(model))
+        def rank(state):
+            m = evaluate_rank(state)
+            target(-m["ratio"], label="-sigma6/sigma1 [A Bbar]")
+            target(-m["sv3"], label="-sigma3(Jbar_w_s)")
+            record("RANK", _state_json(state), m, -min(m["ratio"] / RANK_RATIO_MIN, m["sv3"] / SV_JW_MIN))
+            assert m["passed"], m
+
+        summary["properties"]["RANK"] = _run(decorate(rank))
+    for prop, info in summary["properties"].items():
+        info["n_tried"] = counts[prop]
+        w = worst.get(prop)
+        info["worst"] = None if w is None else dict(index=w["index"], score=w["score"], measures=w["measures"],
+                                                   case=w["case"], command=w["command"])
+    summary["duration_s"] = time.time() - t0
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def _run(test) -> dict:
+    """Run a hypothesis test; a falsified property is reported, not raised."""
+    try:
+        test()
+        return dict(falsified=False, error=None)
+    except Exception as e:  # the property failed (after shrinking): report it  # noqa: BLE001
+        return dict(falsified=True, error=f"{type(e).__name__}: {e}"[:2000])
+
+
+def replay(cases_path, line: int) -> dict:
+    """Re-evaluate the case on line ``line`` (1-based, its ``index``) of a cases.jsonl."""
+    with Path(cases_path).open() as f:
+        for k, text in enumerate(f, start=1):
+            if k == line:
+                rec = json.loads(text)
+                break
+        else:
+            raise ValueError(f"{cases_path}: no line {line}")
+    if rec["property"] == "L1-REDUCED":
+        measures = evaluate_lemma1(ReducedCase.from_dict(rec["case"]), rec["horizon_s"])
+    elif rec["property"] == "RANK":
+        measures = evaluate_rank(rec["case"])
+    else:
+        raise ValueError(f"{cases_path}:{line}: unknown property {rec['property']!r}")
+    return dict(property=rec["property"], index=rec["index"], measures=measures,
+                identical_to_recorded=measures == rec["measures"])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m verification.explore", description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="explore the properties")
+    r.add_argument("--examples", type=int, default=100)
+    r.add_argument("--out", required=True)
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--horizon", type=float, default=2.0)
+    r.add_argument("--property", action="append", choices=PROPERTIES)
+    p = sub.add_parser("replay", help="re-evaluate one recorded case")
+    p.add_argument("cases")
+    p.add_argument("--line", type=int, required=True)
+    a = ap.parse_args(argv)
+    if a.cmd == "run":
+        s = run_explore(a.examples, a.out, a.seed, a.horizon, tuple(a.property or PROPERTIES))
+        print(json.dumps({k: {kk: vv for kk, vv in v.items() if kk != "worst"} | {"worst_command": (v["worst"] or {}).get("command")}
+                          for k, v in s["properties"].items()}, indent=1))
+        return 1 if any(v["falsified"] for v in s["properties"].values()) else 0
+    out = replay(a.cases, a.line)
+    print(json.dumps(out, indent=1))
+    return 0 if out["measures"]["passed"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
