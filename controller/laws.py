@@ -83,6 +83,11 @@ class RefPoint:
     omega_d_dot: np.ndarray
     omega_d_ddot: np.ndarray
     s_r: np.ndarray | None = None  # postural reference (6) [rad] at this instant; None: ControllerParams.s_r
+    #: time derivatives of a time-varying s_r [rad/s, rad/s², rad/s³] (None: s_r is constant). The
+    #: task-based law then lets the joints carry the angular momentum of the scheduled posture motion.
+    s_r_dot: np.ndarray | None = None
+    s_r_ddot: np.ndarray | None = None
+    s_r_dddot: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -226,6 +231,30 @@ class FlightController:
             mask[nx:, m:] = True  # (16) as J̄_ω^s (u2 − u2_bias) = 0
         self.qp = DenseQP(nx, mask, params.qp_eps, params.qp_max_iter)
 
+    #: time step of the central differences of h_j(t) = J̄_ω^s(s_r(t)) ṡ_r(t) along s_r's Taylor curve [s]
+    POSTURE_FF_STEP = 1e-3
+
+    def posture_momentum(self, ref: RefPoint) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """h_j = J̄_ω^s(s_r) ṡ_r [kg m²/s] (G[B]) and its first two time derivatives: the angular
+        momentum, relative to the base, that the joints carry when the posture follows s_r(t).
+        Zero for a constant s_r (ref.s_r_dot None) or params.posture_momentum_ff False."""
+        z = np.zeros(3)
+        if not self.params.posture_momentum_ff or ref.s_r_dot is None or ref.s_r is None:
+            return z, z, z
+        d1, d2, d3 = (np.zeros(self.model.n) if d is None else np.asarray(d, dtype=float)
+                      for d in (ref.s_r_dot, ref.s_r_ddot, ref.s_r_dddot))
+        if not (np.any(d1) or np.any(d2) or np.any(d3)):
+            return z, z, z
+        e = self.POSTURE_FF_STEP
+
+        def H(tau):  # J̄(c(τ)) ċ(τ), c = s_r + τ ṡ_r + τ²/2 s̈_r + τ³/6 s⃛_r; J̄ in G[B] depends on s only
+            c = ref.s_r + tau * d1 + 0.5 * tau**2 * d2 + tau**3 / 6.0 * d3
+            Jb = self.model.evaluate(np.zeros(3), np.eye(3), c).J_h[3:, 6:]
+            return Jb @ (d1 + tau * d2 + 0.5 * tau**2 * d3)
+
+        hm, h0, hp = H(-e), H(0.0), H(e)
+        return h0, (hp - hm) / (2 * e), (hp - 2 * h0 + hm) / e**2
+
     def initial_state(self) -> ControllerState:
         return ControllerState(I_lin=np.zeros(3), G_B_I0=None, u_prev=np.zeros(self.model.m + self.model.n))
 
@@ -266,6 +295,9 @@ class FlightController:
         k = model.evaluate(meas.I_p_B, R, meas.s, nu, T)
         if state.G_B_I0 is None:
             state = replace(state, G_B_I0=k.G_B_Ilock)  # (15) ^{G[B]}I_0 = ^{G[B]}I(t = 0)
+        elif p.I0_refreeze and p.kind == "task-based" and not (np.any(ref.omega_d) or np.any(ref.omega_d_dot) or np.any(ref.omega_d_ddot)):
+            # desired attitude at rest: (15) holds with any I_0 when ω = 0, so I_0 follows ^{G[B]}I
+            state = replace(state, G_B_I0=k.G_B_Ilock)
         mass, Kt = model.mass, self._K_tilde
         v_B = nu[:6]
         # desired momentum: linear from the CoM reference; angular zero (momentum-based)
@@ -313,19 +345,23 @@ class FlightController:
             G_B_I = k.G_B_Ilock
             I0_inv = np.linalg.inv(I0)
             h_B = R.T @ h[3:]
-            omega_16 = I0_inv @ h_B if p.eq16_omega == "momentum" else omega
-            # (16) u2 = J̄† (I_0 − ^{G[B]}I) ^Bω_B + N u3
-            u2_bias = Jpinv @ ((I0 - G_B_I) @ omega_16)
+            # joint momentum of the scheduled posture motion (0 for a constant s_r):
+            # (15') ^{G[B]}h_ω = I_0 ^Bω_B + h_j(t); Lemma 1 is applied to h' = h_B − h_j
+            h_j, h_j_dot, h_j_ddot = self.posture_momentum(ref)
+            hp_B = h_B - h_j
+            omega_16 = I0_inv @ hp_B if p.eq16_omega == "momentum" else omega
+            # (16') u2 = J̄† ((I_0 − ^{G[B]}I) ^Bω_B + h_j) + N u3
+            u2_bias = Jpinv @ ((I0 - G_B_I) @ omega_16 + h_j)
             lam_bias = k.Lambda_s @ u2_bias
             gam_bias = Kt @ k.J_h_s @ u2_bias
             # Lemma 1 quantities in G[B]
             hdot_B = R.T @ (k.A[3:] @ T) - np.cross(omega, h_B)  # ^{G[B]}ḣ_ω (no accelerations)
-            err = attitude_error(R, ref.I_R_d, omega, ref.omega_d, ref.omega_d_dot, h_B, hdot_B, I0)
+            err = attitude_error(R, ref.I_R_d, omega, ref.omega_d, ref.omega_d_dot, hp_B, hdot_B - h_j_dot, I0)
             P1 = None if p.c1_inertia == "I0" else np.linalg.inv(G_B_I)
-            # (18a)
-            hddot_star = lemma1_law(err, I0, p.c0, p.c1, ref.omega_d_ddot, P1)
+            # (18a) for h', plus the feedforward ḧ_j
+            hddot_star = lemma1_law(err, I0, p.c0, p.c1, ref.omega_d_ddot, P1) + h_j_ddot
             if p.mapping == "exact":
-                omega_dot = I0_inv @ hdot_B
+                omega_dot = I0_inv @ (hdot_B - h_j_dot)
                 W_ = skew(omega)
                 hddot_I = R @ (hddot_star + 2 * W_ @ hdot_B + skew(omega_dot) @ h_B + W_ @ W_ @ h_B)
             else:
@@ -370,10 +406,10 @@ class FlightController:
                 u = np.concatenate([ub1, ub2 - u2_bias])
                 to_u = lambda x: (x[:m], u2_bias + N @ x[m:])  # noqa: E731
             # Lemma 1's V (21) and V̇ (22)/(23); h̃̈ = commanded (17c)
-            ly = lyapunov(err, I0, p.c0, p.c1, omega - ref.omega_d, hddot_star - I0 @ ref.omega_d_ddot)
+            ly = lyapunov(err, I0, p.c0, p.c1, omega - ref.omega_d, hddot_star - h_j_ddot - I0 @ ref.omega_d_ddot)
             lyap = dict(V=ly.V, V1=ly.V1, V2=ly.V2, V3=ly.V3, Vdot=ly.Vdot, Vdot_closed=ly.Vdot_closed,
                         h_tilde_w=err.h_tilde, h_tilde_w_dot=err.h_tilde_dot, skv=err.skv,
-                        eq15_residual=float(np.linalg.norm(h_B - I0 @ omega)), G_B_h_w=h_B, G_B_h_w_dot=hdot_B)
+                        eq15_residual=float(np.linalg.norm(hp_B - I0 @ omega)), G_B_h_w=h_B, G_B_h_w_dot=hdot_B)
 
         res = self.qp.solve(H, g, C, l, u, state.qp_x, state.qp_y, state.qp_rho)
         if res.ok:

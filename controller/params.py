@@ -111,6 +111,8 @@ class ControllerParams:
     joint_limit_margin: float = 0.02
     qp_eps: float = 1e-6
     qp_max_iter: int = 10000
+    posture_momentum_ff: bool = True
+    I0_refreeze: bool = True
 
     def __post_init__(self) -> None:
         if self.kind not in CONTROLLER_KINDS:
@@ -119,6 +121,9 @@ class ControllerParams:
             raise ValueError(f"ControllerParams: field 'c1_inertia' = {self.c1_inertia!r}; expected one of {C1_INERTIA}")
         if self.mapping not in MAPPING:
             raise ValueError(f"ControllerParams: field 'mapping' = {self.mapping!r}; expected one of {MAPPING}")
+        for name in ("posture_momentum_ff", "I0_refreeze"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"ControllerParams: field '{name}' = {getattr(self, name)!r}; expected True or False")
         if self.qp_form not in QP_FORM:
             raise ValueError(f"ControllerParams: field 'qp_form' = {self.qp_form!r}; expected one of {QP_FORM}")
         if self.eq16_omega not in EQ16_OMEGA:

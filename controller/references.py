@@ -311,6 +311,14 @@ class Reference(ABC):
         p, a = self._jets(t)
         return _sample_from_jets(t, p, a)
 
+    def attitude_derivatives(self, t: float) -> np.ndarray:
+        """(3, 4): the scenario angles (roll, pitch, yaw) [rad] at time t [s] >= 0 (rows) and their
+        first three time derivatives (columns) [rad/s^k], exact (jet arithmetic)."""
+        t = float(t)
+        if not math.isfinite(t) or t < 0.0:
+            raise ValueError(f"{self.name}: time t must be finite and >= 0 s, got {t!r}")
+        return np.array([j.d for j in self._jets(t)[1]])
+
     @abstractmethod
     def _jets(self, t: float) -> tuple[list[Jet], list[Jet]]:
         """Jets (order 3) of the 3 CoM coordinates and of the 3 scenario angles at time t."""

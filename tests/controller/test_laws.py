@@ -61,7 +61,7 @@ def eq15_residual_after_one_step(urdf, model, dt, eq16_omega):
         ref_plant = perturbed_plant(urdf, seed=2)
         st = ref_plant.state()
         plant.reset(I_p_B=st.I_p_B, I_R_B=st.I_R_B, s=st.s, I_omega_B=st.I_omega_B, ds=st.ds, T=st.T)
-    ctrl = FlightController(model, ControllerParams(eq16_omega=eq16_omega))
+    ctrl = FlightController(model, ControllerParams(eq16_omega=eq16_omega, I0_refreeze=False))  # keep the stale I_0 below
     meas = measure(plant)
     # freeze a different I_0 (as after some flight) so that u2_bias is not zero
     k0 = model.evaluate(meas.I_p_B, meas.I_R_B, meas.s)
@@ -204,7 +204,7 @@ def test_qp_forms_u2_and_u3_give_the_same_input(urdf, model):
     k0 = model.evaluate(meas.I_p_B, meas.I_R_B, meas.s)
     out = {}
     for form in ("u2", "u3"):
-        ctrl = FlightController(model, ControllerParams(qp_form=form, qp_eps=1e-9, qp_max_iter=100000))
+        ctrl = FlightController(model, ControllerParams(qp_form=form, qp_eps=1e-9, qp_max_iter=100000, I0_refreeze=False))
         state = dataclasses.replace(ctrl.initial_state(), G_B_I0=k0.G_B_Ilock + np.diag([0.02, -0.02, 0.01]))
         u1, u2, _, d = ctrl.step(state, meas, hover_ref(plant.com() + 0.01))
         assert d.qp_status == 0, d.qp_status_text
