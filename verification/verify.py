@@ -263,10 +263,12 @@ def _reduced_loop_verdicts(rng, quick: bool, jobs: int) -> list[Verdict]:
             f"{m['worst_eq22_23_rel']:.3g}, |V̇ - dV/dt| rel. {m['worst_dvdt_rel']:.3g}")))
     r2 = _guard("L1-LOCAL", rl.check_l1_local, rng, quick=quick)
     out.append(r2 if isinstance(r2, Verdict) else from_check_result("L1-LOCAL", r2, summary=_summary(r2.measured, (
-        "largest_converged_initial_deg", "max_convergence_time_s"))))
+        "largest_converged_initial_error_deg", "n_required", "n_required_failed",
+        "worst_required_convergence_time_s"))))
     r3 = _guard("EQ18A-INERTIA", rl.check_eq18a_inertia, rng, quick=quick)
     out.append(r3 if isinstance(r3, Verdict) else from_check_result("EQ18A-INERTIA", r3, summary=_summary(
-        r3.measured, ("worst_vdot", "worst_vdot_ratio", "positive_vdot_share"))))
+        r3.measured, ("worst_vdot", "robot_path_max_drift_ratio", "robot_path_form_min_eig_ratio",
+                      "smallest_drift_ratio_with_positive_vdot"))))
     return out
 
 
@@ -281,9 +283,11 @@ def _linear_verdict(quick: bool) -> Verdict:
     from . import linear_analysis as la
 
     res = la.analyse()
-    summary = res.get("summary") if isinstance(res, dict) else None
-    return Verdict("LINEAR-ANALYSIS", summary if isinstance(summary, str) else _summary(res, list(res)[:4]),
-                   "info", [], 0, ["results.json"], res)
+    pr, rm = res["summary_paper_range"], res["remark_summary"]
+    summary = (f"all {res['summary_grid']['n']} grid points stable; in the paper's range min damping "
+               f"ζ = {pr['min_zeta']:.3g} at {pr['min_zeta_at']}, slowest decay {pr['slowest_rate']:.3g} 1/s at "
+               f"{pr['slowest_rate_at']}; with c1 = 2√c0 min ζ = {rm['min_zeta']:.3g}")
+    return Verdict("LINEAR-ANALYSIS", summary, "info", [], 0, [], res)
 
 
 def _oracle_verdict(n: int, seed: int) -> Verdict:
