@@ -99,7 +99,8 @@ class Diagnostics:
     sv_A_B: singular values of [A B̄] (or [A B]), descending; sv_Jw: of J̄_ω^s (3);
     V, V1, V2, V3, Vdot (eq. 22 with measured ω̃), Vdot_closed (eq. 23), h_tilde_w, h_tilde_w_dot,
     skv (3 each, G[B]); eq15_residual |^{G[B]}h_ω − I_0 ^Bω_B|; G_B_h_w [kg m²/s], G_B_h_w_dot [N m]:
-    ^{G[B]}h_ω and its rate Rᵀ[0 1]A T − S(ω)h_ω (the inputs of Lemma 1's errors); inertia_drift |^{G[B]}I − I_0|_F;
+    ^{G[B]}h_ω and its rate Rᵀ[0 1]A T − S(ω)h_ω (the inputs of Lemma 1's errors); G_B_I0 (3,3)
+    [kg m²]: the I_0 of this step (frozen, or re-frozen: ControllerParams.I0_refreeze); inertia_drift |^{G[B]}I − I_0|_F;
     Vm (momentum-based Lyapunov function); u_bounds_active: some bound of (7b) has a nonzero OSQP dual (it changes the optimum);
     com_error: I_p_G − I_p_G^d [m].
     """
@@ -123,6 +124,7 @@ class Diagnostics:
     eq15_residual: float
     G_B_h_w: np.ndarray
     G_B_h_w_dot: np.ndarray
+    G_B_I0: np.ndarray
     inertia_drift: float
     Vm: float
     u_bounds_active: bool
@@ -440,7 +442,7 @@ class FlightController:
         diag = Diagnostics(
             qp_status=qp_status, qp_status_text=res.status, qp_iterations=res.iterations,
             qp_solve_time_s=res.solve_time_s, residual=residual, sv_A_B=sv_AB, sv_Jw=sv_Jw,
-            inertia_drift=drift, Vm=Vm, u_bounds_active=active,
+            inertia_drift=drift, Vm=Vm, u_bounds_active=active, G_B_I0=I0,
             com_error=k.I_p_G - ref.I_p_G, **lyap,
         )
         # (4a)/(19a) İ_l = h̃_l, explicit Euler at the control rate

@@ -8,8 +8,6 @@ renames it, so a file under its final name is always complete; :meth:`Trace.load
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,17 +47,13 @@ class Trace:
 
     def save(self, path: str | Path) -> Path:
         """Write ``path`` (.npz) atomically: temporary file in the same directory, then rename."""
+        from ._atomic import atomic_path
+
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as f:
                 np.savez_compressed(f, __meta__=np.array(json.dumps(self.meta)),
                                     **{k: np.asarray(v) for k, v in self.rows.items()})
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
         return path
 
     @classmethod

@@ -44,6 +44,7 @@ class Job:
     joint_mode: str = "ideal"
     save: str | None = None
     record_links: bool = False
+    controller_fmu: str | None = None  # fly with this controller FMU in the loop (fmpy master), else direct
 
 
 def run_job(job: Job) -> dict:
@@ -59,8 +60,15 @@ def run_job(job: Job) -> dict:
     duration = DURATIONS[job.scenario] if job.duration is None else job.duration
     params = ControllerParams(kind=job.controller, **job.gains)
     t0 = time.perf_counter()
-    trace = run_closed_loop(urdf_path(), make_reference(job.scenario, np.array([0.0, 0.0, 5.0])), params, duration,
-                            PlantConfig(joint_mode=job.joint_mode), record_links=job.record_links)
+    ref = make_reference(job.scenario, np.array([0.0, 0.0, 5.0]))
+    if job.controller_fmu:
+        from .cosim import run_cosim
+
+        trace = run_cosim(urdf_path(), ref, params, duration, PlantConfig(joint_mode=job.joint_mode),
+                          record_links=job.record_links, controller_fmu=job.controller_fmu)
+    else:
+        trace = run_closed_loop(urdf_path(), ref, params, duration, PlantConfig(joint_mode=job.joint_mode),
+                                record_links=job.record_links)
     wall = time.perf_counter() - t0
     trace.meta.update(job_group=job.group, job_key=job.key, gains=job.gains)
     figs = scenario_figures(trace)
@@ -97,13 +105,15 @@ def fig2_gains(seed: int, n: int) -> list[dict]:
     return out
 
 
-def plan(out_dir: Path, quick: bool, seed: int) -> list[Job]:
-    """Every job of a verify run: tasks 1-3 (task-based, full length or 4 s quick), FIG2, STABLE-RANGE."""
+def plan(out_dir: Path, quick: bool, seed: int, controller_fmu: str | None = None) -> list[Job]:
+    """Every job of a verify run: tasks 1-3 (task-based, full length or 4 s quick; with the
+    controller FMU in the loop when ``controller_fmu``), FIG2, STABLE-RANGE (direct calls)."""
     out_dir = Path(out_dir)
     jobs = []
     for name in ("task1", "task2", "task3"):
         jobs.append(Job("task", name, name, duration=4.0 if quick else None,
-                        save=str(out_dir / "traces" / f"{name}.npz"), record_links=True))
+                        save=str(out_dir / "traces" / f"{name}.npz"), record_links=True,
+                        controller_fmu=controller_fmu))
     n_fig2, chirp_len = (3, 10.0) if quick else (30, 40.0)
     for i, g in enumerate(fig2_gains(seed, n_fig2)):
         jobs.append(Job("fig2", f"task-based/{i}", "chirp", "task-based", chirp_len, {"c0": g["c0"], "c1": g["c1"]}))

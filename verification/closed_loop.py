@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +21,7 @@ from controller.frames import R_to_quat_xyzw, rotation_error_angle
 from controller.references import R_to_attitude
 from controller.laws import FlightController, Measurement, RefPoint
 from controller.model import RobotModel
+from controller.posture import PostureSchedule
 from controller.params import ControllerParams
 from plant.dart_plant import JetPlant, PlantConfig, PlantDiverged
 
@@ -34,34 +35,33 @@ START_TRIM_TOL = 1e-3
 
 
 def to_refpoint(sample, s_r=None) -> RefPoint:
-    """A reference sample (controller.references.RefSample) as the control law reads it."""
+    """A reference sample (controller.references.RefSample) as the control law reads it; ``s_r``:
+    None, a posture [rad], or the tuple (s_r, ds_r/dt, d²s_r/dt², d³s_r/dt³) of
+    :meth:`controller.posture.PostureSchedule.jets`."""
+    if s_r is None or np.ndim(s_r[0]) == 0:
+        return RefPoint(sample.I_p_G, sample.I_v_G, sample.I_a_G, sample.I_j_G, sample.I_R_d,
+                        sample.d_omega_d, sample.d_omega_d_dot, sample.d_omega_d_ddot, s_r)
     return RefPoint(sample.I_p_G, sample.I_v_G, sample.I_a_G, sample.I_j_G, sample.I_R_d,
-                    sample.d_omega_d, sample.d_omega_d_dot, sample.d_omega_d_ddot, s_r)
+                    sample.d_omega_d, sample.d_omega_d_dot, sample.d_omega_d_ddot, *s_r)
 
 
-class PostureSchedule:
-    """Postural reference s_r(t) scheduled on the reference pitch (our choice; the paper's s_r is
-    constant): the trimmed hover posture at the start pitch θ0 and the home posture at pitch 0,
-    blended linearly in the reference pitch clipped to [min(θ0, 0), max(θ0, 0)]. Used when the
-    scenario starts away from level (task2 goes from −60° to 0; task3 stays at −60°)."""
-
-    def __init__(self, s_start: np.ndarray, pitch_start: float, s_home: np.ndarray):
-        self.s_start, self.pitch0, self.s_home = np.asarray(s_start), float(pitch_start), np.asarray(s_home)
-
-    def __call__(self, pitch: float) -> np.ndarray:
-        if abs(self.pitch0) < 1e-9:
-            return self.s_start
-        w = float(np.clip(pitch / self.pitch0, 0.0, 1.0))  # 1 at the start pitch, 0 at level
-        return w * self.s_start + (1.0 - w) * self.s_home
+def scheduled_s_r(schedule, reference, t: float):
+    """The RefPoint s_r argument at scenario time t: None without a schedule, else the jets."""
+    if schedule is None:
+        return None
+    return schedule.jets(reference.attitude_derivatives(min(t, reference.duration))[1])
 
 
 def _start_trim(plant, model, ref0, init, I_R_B0, s0):
-    """Place the base so the CoM starts on the reference, at rest relative to it; trim thrusts."""
+    """Place the base so the CoM starts on the reference, at rest relative to it; trim thrusts.
+    Returns (trim, the JetPlant.reset keywords of the trimmed start state, T included)."""
     plant.reset(I_R_B=I_R_B0, s=s0)
     offset = ref0.I_p_G - plant.com()
-    trim = plant.trim(I_p_B=plant.state().I_p_B + offset, I_R_B=I_R_B0, s=s0,
-                      I_v_B=init.get("I_v_B", ref0.I_v_G), I_omega_B=init.get("I_omega_B"))
-    return trim, False
+    start = dict(I_p_B=plant.state().I_p_B + offset, I_R_B=I_R_B0, s=s0,
+                 I_v_B=init.get("I_v_B", ref0.I_v_G), I_omega_B=init.get("I_omega_B"))
+    trim = plant.trim(**start)
+    start.update(s=plant.state().s if s0 is None else s0, T=trim.T.copy())
+    return trim, start
 
 
 def start_posture(urdf, model: RobotModel, I_R_B: np.ndarray) -> np.ndarray:
@@ -74,6 +74,102 @@ def start_posture(urdf, model: RobotModel, I_R_B: np.ndarray) -> np.ndarray:
     s, _, _ = trim_posture(model, I_R_B)
     atomic_write_text(cache, json.dumps({"s": s.tolist()}))
     return s
+
+
+@dataclass
+class LoopSetup:
+    """A closed loop ready for its first step (shared by :func:`run_closed_loop` and the FMI
+    master verification.cosim): the plant in its trimmed start state, the pinocchio model, the
+    effective parameters (s_r filled in), the posture schedule (or None), the start state as
+    JetPlant.reset keywords, the trim, the step counts and the Trace with its meta."""
+
+    plant: JetPlant
+    model: RobotModel
+    params: ControllerParams
+    schedule: PostureSchedule | None
+    start: dict
+    trim: object
+    posture_trimmed: bool
+    n_sub: int
+    n_steps: int
+    trace: Trace
+
+
+def loop_setup(urdf, reference, params: ControllerParams, duration: float, plant_config: PlantConfig | None = None,
+               initial: dict | None = None, record_links: bool = True, posture_schedule: bool = True) -> LoopSetup:
+    """The start of :func:`run_closed_loop` (same arguments): plant, start state, params, Trace meta."""
+    plant_config = plant_config or PlantConfig()
+    ratio = params.period / plant_config.dt
+    n_sub = int(round(ratio))
+    if n_sub < 1 or abs(ratio - n_sub) > 1e-9:
+        raise ValueError(f"control period {params.period} s is not an integer multiple of the physics step "
+                         f"{plant_config.dt} s")
+    plant = JetPlant(urdf, plant_config)
+    model = RobotModel(urdf)
+    ref0 = reference.sample(0.0)
+    init = dict(initial or {})
+    I_R_B0 = init.get("I_R_B", ref0.I_R_d)
+    s0 = init.get("s")
+    trim, start = _start_trim(plant, model, ref0, init, I_R_B0, s0)
+    posture_trimmed = False
+    if trim.residual > START_TRIM_TOL and s0 is None:
+        # the home posture cannot hover at this attitude (task2/3 at pitch −60°): trim the posture too
+        s0 = start_posture(urdf, model, I_R_B0)
+        trim, start = _start_trim(plant, model, ref0, init, I_R_B0, s0)
+        posture_trimmed = True
+    schedule = None
+    if params.s_r is None:
+        # postural reference (6) = the start posture (home, or the trimmed posture of task2/3),
+        # scheduled on the reference pitch when the start is not level
+        params = replace(params, s_r=plant.state().s)
+        if posture_trimmed and posture_schedule:
+            schedule = PostureSchedule(plant.state().s, float(ref0.rpy[1]), model.home)
+    trace = Trace(meta=dict(controller=params.kind, joint_mode=plant_config.joint_mode, duration_s=duration,
+                            period_s=params.period, dt_s=plant_config.dt, trim_T=trim.T.tolist(),
+                            trim_residual=trim.residual, posture_trimmed=posture_trimmed,
+                            scenario=getattr(reference, "name", "?"), joint_names=list(model.joint_names),
+                            jet_names=[j.name for j in model.jets],
+                            T_max=[j.T_max for j in model.jets], T_min=[j.T_min for j in model.jets],
+                            u1_max=params.u1_max, u2_max=params.u2_max, c0=params.c0, c1=params.c1, c2=params.c2))
+    if record_links:
+        names, parents = plant.link_names()
+        trace.meta.update(link_names=names, link_parents=parents)
+    return LoopSetup(plant, model, params, schedule, start, trim, posture_trimmed, n_sub,
+                     int(round(duration / params.period)), trace)
+
+
+def record_row(trace: Trace, t: float, plant, ps, sample, u1, u2, d, record_links: bool) -> None:
+    """Append control step k's row: plant state ``ps`` at t, the DART quantities of ``plant``
+    (com, com_velocity, jet_frames, link_transforms), reference ``sample``, inputs, diagnostics ``d``."""
+    jet_p, jet_l = plant.jet_frames()
+    if record_links:
+        X = plant.link_transforms()
+        trace.append(link_p=X[:, :3, 3], link_q=np.array([R_to_quat_xyzw(x[:3, :3]) for x in X]))
+    trace.append(
+        I_v_B=ps.I_v_B, I_omega_B=ps.I_omega_B, ds=ps.ds, I_v_G=plant.com_velocity(), I_v_G_ref=sample.I_v_G,
+        jet_p=jet_p, jet_l=jet_l, omega_d=sample.d_omega_d, eq20_residual=d.residual,
+        h_tilde_w=d.h_tilde_w, h_tilde_w_dot=d.h_tilde_w_dot, skv=d.skv,
+        t=t, I_p_B=ps.I_p_B, I_p_G=plant.com(), I_p_G_ref=sample.I_p_G, I_R_B=ps.I_R_B, I_R_d=sample.I_R_d,
+        rpy=R_to_attitude(ps.I_R_B), rpy_ref=sample.rpy, T=ps.T, u1=u1, u2=u2, s=ps.s, com_error=d.com_error,
+        rot_error=rotation_error_angle(ps.I_R_B, sample.I_R_d), qp_status=d.qp_status, V=d.V, Vdot=d.Vdot,
+        Vdot_closed=d.Vdot_closed, V1=d.V1, V2=d.V2, V3=d.V3, eq15_residual=d.eq15_residual,
+        residual=d.residual, sv_A_B=d.sv_A_B, sv_Jw=d.sv_Jw, inertia_drift=d.inertia_drift, Vm=d.Vm,
+        bounds_active=d.u_bounds_active, qp_iterations=d.qp_iterations, qp_solve_time_s=d.qp_solve_time_s,
+        G_B_h_w=d.G_B_h_w, G_B_h_w_dot=d.G_B_h_w_dot, G_B_I0=d.G_B_I0, omega_d_dot=sample.d_omega_d_dot,
+    )
+
+
+def finish_trace(trace: Trace) -> Trace:
+    """Arrays, the per-step Lemma 1 premise flag (row assumptions_hold, see
+    verification.scenarios.lemma1_assumptions) and meta['G_B_I0'] (I_0 at the first step)."""
+    from .scenarios import lemma1_assumptions
+
+    trace.finish()
+    if len(trace.rows.get("t", [])):
+        trace.rows["assumptions_hold"] = lemma1_assumptions(trace)
+        trace.meta["G_B_I0"] = np.asarray(trace["G_B_I0"][0]).tolist()
+    trace.meta.setdefault("diverged", None)
+    return trace
 
 
 def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, plant_config: PlantConfig | None = None,
@@ -89,72 +185,23 @@ def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, 
     A run whose plant diverges stops there: meta['diverged'] = {t, reason} (else None) and the
     trace holds the steps up to it.
     """
-    plant_config = plant_config or PlantConfig()
-    ratio = params.period / plant_config.dt
-    n_sub = int(round(ratio))
-    if n_sub < 1 or abs(ratio - n_sub) > 1e-9:
-        raise ValueError(f"control period {params.period} s is not an integer multiple of the physics step "
-                         f"{plant_config.dt} s")
-    plant = JetPlant(urdf, plant_config)
-    model = RobotModel(urdf)
-    ref0 = reference.sample(0.0)
-    init = dict(initial or {})
-    I_R_B0 = init.get("I_R_B", ref0.I_R_d)
-    s0 = init.get("s")
-    trim, posture_trimmed = _start_trim(plant, model, ref0, init, I_R_B0, s0)
-    if trim.residual > START_TRIM_TOL and s0 is None:
-        # the home posture cannot hover at this attitude (task2/3 at pitch −60°): trim the posture too
-        s0 = start_posture(urdf, model, I_R_B0)
-        trim, posture_trimmed = _start_trim(plant, model, ref0, init, I_R_B0, s0)
-        posture_trimmed = True
-    schedule = None
-    if params.s_r is None:
-        # postural reference (6) = the start posture (home, or the trimmed posture of task2/3),
-        # scheduled on the reference pitch when the start is not level
-        params = replace(params, s_r=plant.state().s)
-        if posture_trimmed and posture_schedule:
-            schedule = PostureSchedule(plant.state().s, float(ref0.rpy[1]), model.home)
-    ctrl = FlightController(model, params)
+    setup = loop_setup(urdf, reference, params, duration, plant_config, initial, record_links, posture_schedule)
+    plant, trace, schedule = setup.plant, setup.trace, setup.schedule
+    ctrl = FlightController(setup.model, setup.params)
     state = ctrl.initial_state()
-    trace = Trace(meta=dict(controller=params.kind, joint_mode=plant_config.joint_mode, duration_s=duration,
-                            period_s=params.period, dt_s=plant_config.dt, trim_T=trim.T.tolist(),
-                            trim_residual=trim.residual, posture_trimmed=posture_trimmed,
-                            scenario=getattr(reference, "name", "?"), joint_names=list(model.joint_names),
-                            jet_names=[j.name for j in model.jets],
-                            T_max=[j.T_max for j in model.jets], T_min=[j.T_min for j in model.jets],
-                            u1_max=params.u1_max, u2_max=params.u2_max, c0=params.c0, c1=params.c1, c2=params.c2))
-    if record_links:
-        names, parents = plant.link_names()
-        trace.meta.update(link_names=names, link_parents=parents)
-    n_steps = int(round(duration / params.period))
-    for k in range(n_steps + 1):
-        t = k * params.period
+    for k in range(setup.n_steps + 1):
+        t = k * setup.params.period
         ps = plant.state()
         sample = reference.sample(min(t, reference.duration))
-        ref = to_refpoint(sample, None if schedule is None else schedule(float(sample.rpy[1])))
+        ref = to_refpoint(sample, scheduled_s_r(schedule, reference, t))
         meas = Measurement(ps.I_p_B, ps.I_R_B, ps.I_v_B, ps.I_omega_B, ps.s, ps.ds, ps.T)
         u1, u2, state, d = ctrl.step(state, meas, ref)
-        jet_p, jet_l = plant.jet_frames()
-        if record_links:
-            X = plant.link_transforms()
-            trace.append(link_p=X[:, :3, 3], link_q=np.array([R_to_quat_xyzw(x[:3, :3]) for x in X]))
-        trace.append(
-            I_v_B=ps.I_v_B, I_omega_B=ps.I_omega_B, ds=ps.ds, I_v_G=plant.com_velocity(), I_v_G_ref=sample.I_v_G,
-            jet_p=jet_p, jet_l=jet_l, omega_d=sample.d_omega_d, eq20_residual=d.residual,
-            h_tilde_w=d.h_tilde_w, h_tilde_w_dot=d.h_tilde_w_dot, skv=d.skv,
-            t=t, I_p_B=ps.I_p_B, I_p_G=plant.com(), I_p_G_ref=sample.I_p_G, I_R_B=ps.I_R_B, I_R_d=sample.I_R_d,
-            rpy=R_to_attitude(ps.I_R_B), rpy_ref=sample.rpy, T=ps.T, u1=u1, u2=u2, s=ps.s, com_error=d.com_error,
-            rot_error=rotation_error_angle(ps.I_R_B, sample.I_R_d), qp_status=d.qp_status, V=d.V, Vdot=d.Vdot,
-            Vdot_closed=d.Vdot_closed, V1=d.V1, V2=d.V2, V3=d.V3, eq15_residual=d.eq15_residual,
-            residual=d.residual, sv_A_B=d.sv_A_B, sv_Jw=d.sv_Jw, inertia_drift=d.inertia_drift, Vm=d.Vm,
-            bounds_active=d.u_bounds_active, qp_iterations=d.qp_iterations, qp_solve_time_s=d.qp_solve_time_s,
-        )
-        if k < n_steps:
+        record_row(trace, t, plant, ps, sample, u1, u2, d, record_links)
+        if k < setup.n_steps:
             try:
-                plant.advance(u1, u2, n_sub)
+                plant.advance(u1, u2, setup.n_sub)
             except PlantDiverged as exc:
                 # the trace so far is the evidence: keep it, mark the run as diverged
                 trace.meta["diverged"] = {"t": exc.t, "reason": str(exc)}
                 break
-    trace.meta.setdefault("diverged", None)
-    return trace.finish()
+    return finish_trace(trace)

@@ -139,8 +139,20 @@ def run_verify(out_dir: str | Path, quick: bool = False, jobs: int = 2, seed: in
     rng = np.random.default_rng(seed)
     verdicts: list[Verdict] = []
 
+    # 0. the FMUs (validated, and checked equivalent to the direct call) fly the tasks
+    prog.note("building and checking the FMUs")
+    fmu_info: dict = {}
+    fmu_verdicts = _fmu_verdicts(out, quick, fmu_info)
+    verdicts += fmu_verdicts
+    from .fmu_check import controller_fmu_path
+
+    cfmu = controller_fmu_path(out)
+    use_fmu = cfmu.is_file() and all(v.status == "pass" for v in fmu_verdicts)
+    if not use_fmu:
+        prog.note("the controller FMU is not usable: tasks fly with the direct call (see FMU-VALID/FMU-EQUIVALENT)")
+
     # 1. closed-loop runs (tasks, FIG2, STABLE-RANGE) on the process pool
-    job_list = plan(out, quick, seed)
+    job_list = plan(out, quick, seed, str(cfmu) if use_fmu else None)
     prog.note(f"{len(job_list)} closed-loop runs on {jobs} worker(s)")
     results = run_jobs(job_list, jobs, lambda d, n, j: prog(d, n, f"{j.group} {j.key}"))
     tasks = {r["key"]: r for r in results if r["group"] == "task"}
@@ -173,12 +185,10 @@ def run_verify(out_dir: str | Path, quick: bool = False, jobs: int = 2, seed: in
     verdicts.append(_stable_verdict(stable))
 
     # 4. the reduced loop, linear analysis, oracle, FMUs
-    prog.note("reduced-loop Lemma 1 checks, linear analysis, oracle, FMUs")
+    prog.note("reduced-loop Lemma 1 checks, linear analysis, oracle")
     verdicts += _reduced_loop_verdicts(rng, quick, jobs)
     verdicts.append(_guard("LINEAR-ANALYSIS", _linear_verdict, quick))
     verdicts.append(_guard("PLANT-ORACLE", _oracle_verdict, 5 if quick else 20, seed))
-    fmu_info = {}
-    verdicts += _fmu_verdicts(out, quick, fmu_info)
 
     # 5. documents
     duration = time.perf_counter() - t_start
@@ -190,7 +200,7 @@ def run_verify(out_dir: str | Path, quick: bool = False, jobs: int = 2, seed: in
     doc = verdicts_document(verdicts, provenance, SUITE_VERSION)
     write_json(out / "verdicts.json", doc)
     write_json(out / "requirement_details.json", {"requirements": [v.details_dict() for v in verdicts],
-                                                  "run": {"quick": quick, "workers": jobs}})
+                                                  "run": {"quick": quick, "workers": jobs, "tasks_via_fmu": use_fmu}})
     bundle = {
         "schema": "jetcub-results/1", "verdicts": "verdicts.json",
         "traces": {name: str(Path(r["trace"]).relative_to(out)) for name, r in tasks.items() if r.get("trace")},
