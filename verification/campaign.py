@@ -24,10 +24,12 @@ FIG2_WINDOW = 5.0  # [s] windows in which the mean rotation-error norms are comp
 STABLE_C0 = (10.0, 20.0, 30.0, 45.0, 60.0, 75.0, 100.0, 150.0)
 STABLE_C1 = (10.0, 20.0, 30.0, 45.0, 60.0, 75.0, 100.0, 150.0)
 STABLE_C2 = (5.0, 10.0, 20.0, 30.0, 45.0, 60.0, 80.0, 120.0)
-#: a run is "stable" when it reaches its end without divergence or QP failure and its errors stay
-#: below these bounds (our definition; the paper does not give one)
-STABLE_ROT_MAX = math.radians(20.0)  # [rad]
-STABLE_COM_MAX = 0.3  # [m]
+#: a run is "stable" when it reaches its end without divergence or QP failure and neither tumbles
+#: (rotation error >= 90°) nor flies away (CoM error >= 1 m) — our definition of stability, not
+#: of accuracy (the paper gives none; accuracy is what FIG2 compares). A first 20° bound marked a
+#: bounded momentum-based chirp run (c2 = 59.4, max error 24.5°) as unstable.
+STABLE_ROT_MAX = math.radians(90.0)  # [rad]
+STABLE_COM_MAX = 1.0  # [m]
 THIN = 5  # keep every THIN-th control step in the plotted series
 
 

@@ -262,8 +262,21 @@ def _reduced_loop_verdicts(rng, quick: bool, jobs: int) -> list[Verdict]:
         from . import reduced_loop as rl
     except Exception as exc:  # noqa: BLE001
         return [not_measured(r, f"reduced loop unavailable: {exc}") for r in ("L1-REDUCED", "L1-LOCAL", "EQ18A-INERTIA")]
+    from concurrent.futures import ProcessPoolExecutor
+
     out = []
-    r1 = _guard("L1-REDUCED", rl.check_l1_reduced, rng, quick=quick)
+    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
+    kw = {"map_fn": pool.map} if pool is not None else {}
+    try:
+        return _reduced_loop_run(rl, rng, quick, kw, out)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+
+
+def _reduced_loop_run(rl, rng, quick, kw, out) -> list[Verdict]:
+    """The three reduced-loop checks (cases drawn here from rng; ``kw`` may carry a pool's map)."""
+    r1 = _guard("L1-REDUCED", rl.check_l1_reduced, rng, quick=quick, **kw)
     if isinstance(r1, Verdict):
         out.append(r1)
     else:
@@ -271,11 +284,11 @@ def _reduced_loop_verdicts(rng, quick: bool, jobs: int) -> list[Verdict]:
         out.append(from_check_result("L1-REDUCED", r1, summary=(
             f"{m['n_cases']} cases: worst V̇/max(1,V) = {m['worst_vdot_ratio']:.3g}, |(22)-(23)| rel. "
             f"{m['worst_eq22_23_rel']:.3g}, |V̇ - dV/dt| rel. {m['worst_dvdt_rel']:.3g}")))
-    r2 = _guard("L1-LOCAL", rl.check_l1_local, rng, quick=quick)
+    r2 = _guard("L1-LOCAL", rl.check_l1_local, rng, quick=quick, **kw)
     out.append(r2 if isinstance(r2, Verdict) else from_check_result("L1-LOCAL", r2, summary=_summary(r2.measured, (
         "largest_converged_initial_error_deg", "n_required", "n_required_failed",
         "worst_required_convergence_time_s"))))
-    r3 = _guard("EQ18A-INERTIA", rl.check_eq18a_inertia, rng, quick=quick)
+    r3 = _guard("EQ18A-INERTIA", rl.check_eq18a_inertia, rng, quick=quick, **kw)
     out.append(r3 if isinstance(r3, Verdict) else from_check_result("EQ18A-INERTIA", r3, summary=_summary(
         r3.measured, ("worst_vdot", "robot_path_max_drift_ratio", "robot_path_form_min_eig_ratio",
                       "smallest_drift_ratio_with_positive_vdot"))))
