@@ -1,5 +1,5 @@
 """Closed loop in one process (DART 1 kHz + controller 100 Hz): controller step latency p50/p99
-and the closed-loop real-time factor, for both controllers, on the first 3 s of Task 1.
+and the closed-loop real-time factor, for both controllers, on the first 5 s of Task 1 (start trim and set-up included in the wall time).
 
 Run: ``.venv/bin/python benchmarks/bench_closed_loop.py [--duration S] [--json FILE]``.
 """
@@ -29,7 +29,7 @@ from verification.robot_model import urdf_path  # noqa: E402
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--duration", type=float, default=3.0)
+    ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--json")
     args = ap.parse_args()
     info = machine_info()
@@ -48,7 +48,8 @@ def main() -> int:
 
         laws.FlightController.step = timed
         t0 = time.perf_counter()
-        trace = run_closed_loop(urdf, make_reference("task1", np.array([0.0, 0.0, 5.0])), ControllerParams(kind=kind), args.duration)
+        trace = run_closed_loop(urdf, make_reference("task1", np.array([0.0, 0.0, 5.0])), ControllerParams(kind=kind), args.duration,
+                                record_links=False)  # the verification loop's configuration for FIG2/STABLE runs
         wall = time.perf_counter() - t0
         laws.FlightController.step = step
         lat_ms = 1e3 * np.array(lat)
