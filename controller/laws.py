@@ -133,9 +133,36 @@ class Diagnostics:
 
 def damped_pinv(J: np.ndarray, eps: float) -> np.ndarray:
     """J†: Moore–Penrose pseudo-inverse (eps = 0) or Jᵀ(JJᵀ + eps² 1)⁻¹, for a wide J."""
-    if eps == 0.0:
-        return np.linalg.pinv(J)
-    return J.T @ np.linalg.inv(J @ J.T + eps**2 * np.eye(J.shape[0]))
+    return pinv_and_singular_values(J, eps)[0]
+
+
+def pinv_and_singular_values(J: np.ndarray, eps: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(J†, singular values of J descending) for a wide J (rows <= columns) from the symmetric
+    eigen-decomposition JJᵀ = V Λ Vᵀ: σ = √λ and J† = Jᵀ V diag(1/λ) Vᵀ over the λ above
+    numpy.linalg.pinv's cut-off (rcond = 1e-15 of σ_max, i.e. λ > 1e-30 λ_max) — the Moore–Penrose
+    inverse for any rank; with eps > 0 the damped Jᵀ(JJᵀ + eps² 1)⁻¹. One 3x3 eigh instead of
+    the SVD of a 3x25 matrix."""
+    lam, V = np.linalg.eigh(J @ J.T)
+    lam = np.maximum(lam, 0.0)
+    sv = np.sqrt(lam[::-1])
+    if eps > 0.0:
+        inv = 1.0 / (lam + eps**2)
+    else:
+        keep = lam > 1e-30 * max(float(lam[-1]), 0.0)
+        inv = np.where(keep, 1.0 / np.where(keep, lam, 1.0), 0.0)
+    return J.T @ ((V * inv) @ V.T), sv
+
+
+def singular_values_wide(M: np.ndarray) -> np.ndarray:
+    """Singular values of a wide M, descending, from the eigenvalues of MMᵀ (relative accuracy
+    ~1e-16·(σ_1/σ_i)²: ample for the rank checks, whose σ_6/σ_1 stays above 1e-2)."""
+    lam = np.linalg.eigvalsh(M @ M.T)
+    return np.sqrt(np.maximum(lam[::-1], 0.0))
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b for 3-vectors (numpy.cross costs ~40 µs a call)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 @dataclass(frozen=True)
@@ -321,7 +348,7 @@ class FlightController:
         p_post = -p.K_P_postural * (meas.s - s_r)  # (6)
         lb1, ub1, lb2, ub2 = self._bounds(meas)
         Jbar = k.Jbar_w_s
-        sv_Jw = np.linalg.svd(Jbar, compute_uv=False)
+        Jpinv, sv_Jw = pinv_and_singular_values(Jbar, p.pinv_damping)
         lyap = dict(V=np.nan, V1=np.nan, V2=np.nan, V3=np.nan, Vdot=np.nan, Vdot_closed=np.nan,
                     h_tilde_w=np.full(3, np.nan), h_tilde_w_dot=np.full(3, np.nan), skv=np.full(3, np.nan),
                     eq15_residual=np.nan, G_B_h_w=np.full(3, np.nan), G_B_h_w_dot=np.full(3, np.nan))
@@ -342,7 +369,6 @@ class FlightController:
             l, u = np.concatenate([lb1, lb2]), np.concatenate([ub1, ub2])
             to_u = lambda x: (x[:m], x[m:])  # noqa: E731
         else:
-            Jpinv = damped_pinv(Jbar, p.pinv_damping)
             N = np.eye(n) - Jpinv @ Jbar
             G_B_I = k.G_B_Ilock
             I0_inv = np.linalg.inv(I0)
@@ -357,7 +383,7 @@ class FlightController:
             lam_bias = k.Lambda_s @ u2_bias
             gam_bias = Kt @ k.J_h_s @ u2_bias
             # Lemma 1 quantities in G[B]
-            hdot_B = R.T @ (k.A[3:] @ T) - np.cross(omega, h_B)  # ^{G[B]}ḣ_ω (no accelerations)
+            hdot_B = R.T @ (k.A[3:] @ T) - _cross(omega, h_B)  # ^{G[B]}ḣ_ω (no accelerations)
             err = attitude_error(R, ref.I_R_d, omega, ref.omega_d, ref.omega_d_dot, hp_B, hdot_B - h_j_dot, I0)
             P1 = None if p.c1_inertia == "I0" else np.linalg.inv(G_B_I)
             # (18a) for h', plus the feedforward ḧ_j
@@ -431,7 +457,7 @@ class FlightController:
         else:
             # (20) at the applied input: B̄ u3 = B̄' N u3 = B̄' (u2 − u2_bias) for u2 in u2_bias + range(N)
             residual = float(np.linalg.norm(sigma_bar + k.A @ u1 + B_pre @ (N @ (u2 - u2_bias))))
-        sv_AB = np.linalg.svd(M_task, compute_uv=False)
+        sv_AB = singular_values_wide(M_task)
         # a bound is active when its OSQP dual is nonzero (the constraint changes the optimum);
         # on a QP failure the safe input is reported as bound-limited
         active = True if res.y is None else \
