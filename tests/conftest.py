@@ -8,6 +8,7 @@ import os
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, Phase, settings
+from jetcub_test_helpers import random_rotation, random_state  # noqa: F401  (re-exported for fixtures)
 
 settings.register_profile(
     "ci", max_examples=10, deadline=None, derandomize=True, print_blob=True,
@@ -39,21 +40,3 @@ def plant(urdf):
     return JetPlant(urdf)
 
 
-def random_rotation(rng: np.random.Generator) -> np.ndarray:
-    """Uniform on SO(3) (QR of a Gaussian matrix with the sign fixed)."""
-    Q, R = np.linalg.qr(rng.standard_normal((3, 3)))
-    Q = Q @ np.diag(np.sign(np.diag(R)))
-    if np.linalg.det(Q) < 0:
-        Q[:, 0] = -Q[:, 0]
-    return Q
-
-
-def random_state(rng: np.random.Generator, lower: np.ndarray, upper: np.ndarray, speed: float = 1.0) -> dict:
-    """A random state in the paper's convention with joints strictly within their limits."""
-    n = lower.size
-    return dict(
-        I_p_B=rng.uniform(-2, 2, 3), I_R_B=random_rotation(rng),
-        s=rng.uniform(lower + 0.02, upper - 0.02),
-        I_v_B=speed * rng.standard_normal(3), I_omega_B=speed * rng.standard_normal(3),
-        ds=speed * rng.standard_normal(n),
-    )

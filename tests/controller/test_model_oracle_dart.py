@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import random_state
+from jetcub_test_helpers import random_state
 
 TOL = 1e-9
 N_STATES = 20
