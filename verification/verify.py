@@ -186,7 +186,7 @@ def run_verify(out_dir: str | Path, quick: bool = False, jobs: int = 2, seed: in
 
     # 4. the reduced loop, linear analysis, oracle, FMUs
     prog.note("reduced-loop Lemma 1 checks, linear analysis, oracle")
-    verdicts += _reduced_loop_verdicts(rng, quick, jobs)
+    verdicts += _reduced_loop_verdicts(rng, quick, jobs, traces.get("task1"))
     verdicts.append(_guard("LINEAR-ANALYSIS", _linear_verdict, quick))
     verdicts.append(_guard("PLANT-ORACLE", _oracle_verdict, 5 if quick else 20, seed))
 
@@ -257,7 +257,7 @@ def _stable_verdict(stable: dict) -> Verdict:
                    len(stable["unstable_inside_paper_ranges"]), ["results.json"], stable)
 
 
-def _reduced_loop_verdicts(rng, quick: bool, jobs: int) -> list[Verdict]:
+def _reduced_loop_verdicts(rng, quick: bool, jobs: int, task1_trace=None) -> list[Verdict]:
     try:
         from . import reduced_loop as rl
     except Exception as exc:  # noqa: BLE001
@@ -268,14 +268,15 @@ def _reduced_loop_verdicts(rng, quick: bool, jobs: int) -> list[Verdict]:
     pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
     kw = {"map_fn": pool.map} if pool is not None else {}
     try:
-        return _reduced_loop_run(rl, rng, quick, kw, out)
+        return _reduced_loop_run(rl, rng, quick, kw, out, task1_trace)
     finally:
         if pool is not None:
             pool.shutdown()
 
 
-def _reduced_loop_run(rl, rng, quick, kw, out) -> list[Verdict]:
-    """The three reduced-loop checks (cases drawn here from rng; ``kw`` may carry a pool's map)."""
+def _reduced_loop_run(rl, rng, quick, kw, out, task1_trace=None) -> list[Verdict]:
+    """The three reduced-loop checks (cases drawn here from rng; ``kw`` may carry a pool's map);
+    EQ18A-INERTIA also along the robot's own ^{G[B]}I(s(t)) of this run's Task 1 trace."""
     r1 = _guard("L1-REDUCED", rl.check_l1_reduced, rng, quick=quick, **kw)
     if isinstance(r1, Verdict):
         out.append(r1)
@@ -288,10 +289,28 @@ def _reduced_loop_run(rl, rng, quick, kw, out) -> list[Verdict]:
     out.append(r2 if isinstance(r2, Verdict) else from_check_result("L1-LOCAL", r2, summary=_summary(r2.measured, (
         "largest_converged_initial_error_deg", "n_required", "n_required_failed",
         "worst_required_convergence_time_s"))))
-    r3 = _guard("EQ18A-INERTIA", rl.check_eq18a_inertia, rng, quick=quick, **kw)
-    out.append(r3 if isinstance(r3, Verdict) else from_check_result("EQ18A-INERTIA", r3, summary=_summary(
-        r3.measured, ("worst_vdot", "robot_path_max_drift_ratio", "robot_path_form_min_eig_ratio",
-                      "smallest_drift_ratio_with_positive_vdot"))))
+    path = None
+    if task1_trace is not None:
+        from controller.model import RobotModel
+
+        from .robot_model import urdf_path
+
+        path = _guard("EQ18A-INERTIA", rl.inertia_path_from_trace, task1_trace, RobotModel(urdf_path()))
+        path = None if isinstance(path, Verdict) else path
+    r3 = _guard("EQ18A-INERTIA", rl.check_eq18a_inertia, rng, quick=quick, inertia_path=path, **kw)
+    if isinstance(r3, Verdict):
+        out.append(r3)
+    else:
+        m = r3.measured
+        form = m.get("robot_path_form_min_eig_ratio")
+        drift = m.get("robot_path_max_drift_ratio")
+        txt = (f"worst V̇ = {m['worst_vdot']:.3g} (V̇/max(1,V) {m['worst_vdot_ratio']:.3g}); first synthetic drift "
+               f"with V̇ > 0: {m.get('smallest_drift_ratio_with_positive_vdot')}")
+        if drift is not None:
+            txt += f"; robot's Task 1 inertia drift {100 * drift:.1f} % of |I_0|"
+        if form:
+            txt += f", V̇-form min eigenvalue ratio {min(form.values()):.3g} (>= 0: V̇ <= 0 at every state)"
+        out.append(from_check_result("EQ18A-INERTIA", r3, summary=txt))
     return out
 
 
