@@ -3,7 +3,7 @@
 Exit codes: 0 success / every check passed, 1 a check failed, 2 usage or configuration error.
 
   jetcub model info [--robot FILE.toml] [--json]
-  jetcub simulate SCENARIO [--controller task-based|momentum-based|none] [--joint-mode ideal|torque]
+  jetcub simulate SCENARIO [--controller task-based|momentum-based|none] [--fmu] [--joint-mode ideal|torque]
                   [--duration S] [--out DIR] [--robot FILE.toml]
       SCENARIO: hover, task1, task2, task3, chirp. ``--controller none`` (hover only) is the
       open-loop check: trim thrusts, joints held.
@@ -119,8 +119,11 @@ def simulate_hover(spec, duration: float, joint_mode: str) -> dict:
 
 
 def simulate_scenario(spec, scenario: str, controller: str, joint_mode: str, duration: float | None,
-                      out: Path | None) -> dict:
-    """Closed loop (DART 1 kHz, controller 100 Hz) on a paper scenario; the paper's figures."""
+                      out: Path | None, fmu: bool = False) -> dict:
+    """Closed loop (DART 1 kHz, controller 100 Hz) on a paper scenario; the paper's figures.
+    ``fmu``: the controller runs as the FMU (built into DIR/fmus, or a temporary folder) stepped by
+    the fmpy master; else it is called directly. With ``out``: DIR/<scenario>.npz (the Trace) and
+    DIR/<scenario>.mcap (+ its Foxglove layout)."""
     from controller.params import ControllerParams
     from controller.references import make_reference
     from plant.dart_plant import PlantConfig
@@ -131,9 +134,22 @@ def simulate_scenario(spec, scenario: str, controller: str, joint_mode: str, dur
 
     duration = DURATIONS[scenario] if duration is None else duration
     ref = make_reference(scenario, np.array([0.0, 0.0, 5.0]))
-    t0 = time.perf_counter()
-    trace = run_closed_loop(urdf_path(spec), ref, ControllerParams(kind=controller), duration,
-                            PlantConfig(joint_mode=joint_mode), record_links=out is not None)
+    params = ControllerParams(kind=controller)
+    if fmu:
+        import tempfile
+
+        from .cosim import run_cosim
+        from .fmu_check import build
+
+        fmu_dir = out / "fmus" if out is not None else Path(tempfile.mkdtemp(prefix="jetcub-fmus-"))
+        controller_fmu = next(p for p in build(fmu_dir) if p.name == "JetcubController.fmu")
+        t0 = time.perf_counter()
+        trace = run_cosim(urdf_path(spec), ref, params, duration, PlantConfig(joint_mode=joint_mode),
+                          record_links=out is not None, controller_fmu=controller_fmu)
+    else:
+        t0 = time.perf_counter()
+        trace = run_closed_loop(urdf_path(spec), ref, params, duration, PlantConfig(joint_mode=joint_mode),
+                                record_links=out is not None)
     wall = time.perf_counter() - t0
     figs = scenario_figures(trace)
     result = {
@@ -142,10 +158,14 @@ def simulate_scenario(spec, scenario: str, controller: str, joint_mode: str, dur
         "diverged": trace.meta.get("diverged"), "figures": [f.as_dict() for f in figs],
         "passed": all(f.passed for f in figs),
     }
+    result["controller_fmu"] = bool(fmu)
     if out is not None:
+        from reports.mcap_writer import write_mcap
+
         trace.meta["figures"] = result["figures"]
         trace.save(out / f"{scenario}.npz")
         result["trace"] = str(out / f"{scenario}.npz")
+        result["mcap"] = str(write_mcap(trace, out / f"{scenario}.mcap", urdf_path=urdf_path(spec)))
     return result
 
 
@@ -183,8 +203,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="flight controller (none: open-loop hover check)")
     sim.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the scenario's)")
     sim.add_argument("--joint-mode", choices=["ideal", "torque"], default="ideal")
+    sim.add_argument("--fmu", action="store_true", help="fly the controller FMU through the fmpy master")
     sim.add_argument("--robot", metavar="FILE.toml")
-    sim.add_argument("--out", metavar="DIR", help="write DIR/<scenario>.json (and the trace DIR/<scenario>.npz)")
+    sim.add_argument("--out", metavar="DIR", help="write DIR/<scenario>.json, the trace DIR/<scenario>.npz and "
+                     "the Foxglove MCAP DIR/<scenario>.mcap")
     ver = sub.add_parser("verify", help="compute every requirement; write verdicts.json, report.html, MCAPs")
     ver.add_argument("--quick", action="store_true", help="short horizons and fewer experiments (CI)")
     ver.add_argument("--out", metavar="DIR", default="out/verify", help="output directory (default out/verify)")
@@ -237,7 +259,8 @@ def main(argv: list[str] | None = None) -> int:
                       f"{1e3 * result['com_drift_m']:.4f} mm (bound 1 mm), real-time factor {result['real_time_factor']:.1f}x"
                       f"  -> {'PASS' if result['passed'] else 'FAIL'}")
             else:
-                result = simulate_scenario(spec, args.scenario, args.controller, args.joint_mode, args.duration, out)
+                result = simulate_scenario(spec, args.scenario, args.controller, args.joint_mode, args.duration, out,
+                                           fmu=args.fmu)
                 _print_figures(result)
             if out is not None:
                 _write_json(out / f"{args.scenario}.json", result)

@@ -43,8 +43,20 @@ def test_simulate_closed_loop_writes_figures_and_trace(tmp_path, capsys, control
     trace = Trace.load(tmp_path / "hover.npz")
     assert trace.meta["controller"] == controller and trace["t"][-1] == pytest.approx(0.3)
     assert trace["link_p"].shape[1] == len(trace.meta["link_names"])
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["hover.json", "hover.npz"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["hover.json", "hover.layout.json", "hover.mcap", "hover.npz"]
     assert "PASS  HOVER-COM" in capsys.readouterr().out
+
+
+def test_simulate_with_the_controller_fmu_equals_the_direct_call(tmp_path, capsys):
+    from reports.trace import Trace
+
+    assert main(["simulate", "task1", "--fmu", "--duration", "0.3", "--out", str(tmp_path / "fmu")]) == 0
+    assert main(["simulate", "task1", "--duration", "0.3", "--out", str(tmp_path / "direct")]) == 0
+    a, b = Trace.load(tmp_path / "fmu" / "task1.npz"), Trace.load(tmp_path / "direct" / "task1.npz")
+    assert json.loads((tmp_path / "fmu" / "task1.json").read_text())["controller_fmu"] is True
+    for key in ("I_p_B", "u1", "u2", "T", "V"):
+        assert (a[key] == b[key]).all(), key
+    assert (tmp_path / "fmu" / "fmus" / "JetcubController.fmu").is_file()
 
 
 def test_usage_errors_exit_2(tmp_path, capsys):
