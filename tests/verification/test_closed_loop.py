@@ -45,11 +45,16 @@ def test_short_task1_meets_task1_figures(urdf):
     assert np.all(np.isfinite(trace["V"])) and np.all(trace["eq15_residual"] < 1e-2)
 
 
-def test_closed_loop_is_deterministic(urdf):
-    a = run_closed_loop(urdf, make_reference("task1", START), ControllerParams(), 0.5)
-    b = run_closed_loop(urdf, make_reference("task1", START), ControllerParams(), 0.5)
-    for key in ("I_p_B", "I_R_B", "T", "u1", "u2", "s"):
-        np.testing.assert_array_equal(a[key], b[key])
+@pytest.mark.parametrize("scenario", ["hover", "task1", "task2", "task3", "chirp"])
+@pytest.mark.parametrize("kind", ["task-based", "momentum-based"])
+def test_closed_loop_is_deterministic(urdf, scenario, kind):
+    """Every scenario, both controllers: the same configuration gives the same numbers, bit for
+    bit, in every row (but the measured OSQP wall time)."""
+    a = run_closed_loop(urdf, make_reference(scenario, START), ControllerParams(kind=kind), 0.3, record_links=False)
+    b = run_closed_loop(urdf, make_reference(scenario, START), ControllerParams(kind=kind), 0.3, record_links=False)
+    assert set(a.rows) == set(b.rows)
+    for key in sorted(set(a.rows) - {"qp_solve_time_s"}):
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
 
 
 def test_period_must_be_a_multiple_of_dt(urdf):
