@@ -14,14 +14,18 @@ the search towards the worst cases:
 
 Every tried case is appended to ``<out_dir>/cases.jsonl`` (one JSON object a line: property,
 index, case, measures, passed, and the exact command that re-evaluates it); ``<out_dir>/summary.json``
-holds the worst case of each property, with its command, and whether a property was falsified.
-Hypothesis' example database lives in ``<out_dir>/hypothesis-db`` (reused by the next run).
+holds the worst case of each property (by its score) and of each target (``worst_by_target``),
+with its command, and whether a property was falsified. :func:`worst_cases` turns a summary into
+the report's worst-case entries (reports.schema ``WorstCase``). Hypothesis' example database lives
+in ``<out_dir>/hypothesis-db`` (reused by the next run) unless ``database=False``, which makes a
+run depend on its seed only.
 
-Reproduce one case (bit for bit: the case JSON stores every float exactly)::
+Commands are written with this interpreter's absolute path and absolute file paths. Reproduce one
+case (bit for bit: the case JSON stores every float exactly)::
 
     python -m verification.explore replay <out_dir>/cases.jsonl --line N
 
-Run: ``python -m verification.explore run --examples N --out DIR [--seed S] [--horizon H]``.
+Run: ``python -m verification.explore run --examples N --out DIR [--seed S] [--horizon H] [--no-database]``.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -36,10 +41,33 @@ from pathlib import Path
 import numpy as np
 
 from .reduced_loop import ReducedCase, l1_margins, l1_violations, robot_inertia, rounding_floors, simulate
+from .robot_model import atomic_write_text
 
 PROPERTIES = ("L1-REDUCED", "RANK")
 RANK_RATIO_MIN = 1e-3  # σ_6([A B̄]) / σ_1, issue 5 RANK-A-BBAR
 SV_JW_MIN = 0.1  # σ_3(J̄_ω^s), issue 5 SV-JW
+
+#: per property: measure key -> (requirement probed, target description, "max" | "min"); the
+#: report's worst cases (:func:`worst_cases`) are the extreme case of each
+TARGETS = {
+    "L1-REDUCED": {
+        "vdot_ratio": ("L1-REDUCED", "reduced loop (17)+(18): max over samples of Vdot/max(1, V) "
+                       "(maximised; bound 1e-9)", "max"),
+        "vdot_over_V": ("L1-REDUCED", "reduced loop (17)+(18): max Vdot/V over the samples where V is resolved "
+                        "(maximised; Lemma 1: <= 0)", "max"),
+        "eq22_23": ("L1-REDUCED", "reduced loop: max relative difference of Vdot (22) and (23) "
+                    "(maximised; bound 1e-9)", "max"),
+    },
+    "RANK": {
+        "ratio": ("RANK-A-BBAR", "random states near home: sigma6/sigma1 of [A Bbar] (minimised; bound 1e-3)", "min"),
+        "sv3": ("SV-JW", "random states near home: sigma3(Jbar_w^s) (minimised; bound 0.1)", "min"),
+    },
+}
+
+
+def python_command(*args) -> str:
+    """A shell command running this interpreter (absolute path) with ``args``, quoted."""
+    return " ".join(shlex.quote(str(a)) for a in (sys.executable, *args))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -106,17 +134,17 @@ def _state_json(state: dict) -> dict:
 
 
 def _command(path: Path, line: int) -> str:
-    return f"python -m verification.explore replay {path} --line {line}"
+    return python_command("-m", "verification.explore", "replay", Path(path).resolve(), "--line", line)
 
 
 def run_explore(n_examples: int, out_dir, seed: int | None = 0, horizon: float = 2.0,
-                properties=PROPERTIES) -> dict:
+                properties=PROPERTIES, database: bool = True) -> dict:
     """Explore ``properties`` with ``n_examples`` hypothesis examples each; write
     ``cases.jsonl`` and ``summary.json`` under ``out_dir`` and return the summary (JSON-able).
 
-    ``seed`` fixes hypothesis' random choices (None: hypothesis' own randomness); the example
-    database under ``out_dir`` is replayed first, so a second run also revisits the failures
-    and targets of the first."""
+    ``seed`` fixes hypothesis' random choices (None: hypothesis' own randomness); with
+    ``database`` the example database under ``out_dir`` is replayed first, so a second run also
+    revisits the failures and targets of the first; without it a run depends on the seed only."""
     from hypothesis import HealthCheck, Phase, given, settings, target
     from hypothesis import seed as hseed
     from hypothesis.database import DirectoryBasedExampleDatabase
@@ -125,16 +153,17 @@ def run_explore(n_examples: int, out_dir, seed: int | None = 0, horizon: float =
 
     if n_examples < 1:
         raise ValueError(f"run_explore: n_examples = {n_examples!r}; expected >= 1")
-    out = Path(out_dir)
+    out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     cases_path = out / "cases.jsonl"
     cases_path.write_text("")
-    db = DirectoryBasedExampleDatabase(str(out / "hypothesis-db"))
+    db = DirectoryBasedExampleDatabase(str(out / "hypothesis-db")) if database else None
     cfg = settings(max_examples=n_examples, deadline=None, database=db, print_blob=True, derandomize=False,
                    phases=[Phase.explicit, Phase.reuse, Phase.generate, Phase.target, Phase.shrink],
                    suppress_health_check=list(HealthCheck))
     line = [0]
     worst: dict = {}
+    by_target: dict = {p: {} for p in properties}
     counts: dict = {p: 0 for p in properties}
 
     def record(prop: str, case_json: dict, measures: dict, score: float) -> None:
@@ -148,11 +177,22 @@ def run_explore(n_examples: int, out_dir, seed: int | None = 0, horizon: float =
         counts[prop] += 1
         if prop not in worst or score > worst[prop]["score"]:
             worst[prop] = rec
+        for key, (_, _, sense) in TARGETS[prop].items():
+            v, best = measures[key], by_target[prop].get(key)
+            if not isinstance(v, (int, float)) or not math.isfinite(v):
+                continue
+            if best is None or (v > best["value"] if sense == "max" else v < best["value"]):
+                by_target[prop][key] = dict(index=rec["index"], value=v, case=case_json, command=rec["command"])
 
     def decorate(fn):
         return hseed(seed)(fn) if seed is not None else fn
 
-    summary = dict(n_examples=n_examples, seed=seed, horizon_s=horizon, cases=str(cases_path), properties={})
+    run_args = ["-m", "verification.explore", "run", "--examples", n_examples, "--out", out,
+                "--seed", seed, "--horizon", repr(horizon)] + [a for p in properties for a in ("--property", p)]
+    if not database:
+        run_args.append("--no-database")
+    summary = dict(n_examples=n_examples, seed=seed, horizon_s=horizon, cases=str(cases_path), database=database,
+                   command=python_command(*run_args) if seed is not None else None, properties={})
     I_ref = robot_inertia()
     t0 = time.time()
     if "L1-REDUCED" in properties:
@@ -186,9 +226,24 @@ def run_explore(n_examples: int, out_dir, seed: int | None = 0, horizon: float =
         w = worst.get(prop)
         info["worst"] = None if w is None else dict(index=w["index"], score=w["score"], measures=w["measures"],
                                                    case=w["case"], command=w["command"])
+        info["worst_by_target"] = by_target[prop]
     summary["duration_s"] = time.time() - t0
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
     return summary
+
+
+def worst_cases(summary: dict) -> list[dict]:
+    """The worst case of every target of a :func:`run_explore` summary, as the report's
+    worst-case entries (reports.schema ``WorstCase``: property, target, value, inputs,
+    reproduce, trace = None)."""
+    out = []
+    for prop, info in summary["properties"].items():
+        for key, w in info.get("worst_by_target", {}).items():
+            req, text, _ = TARGETS[prop][key]
+            inputs = dict(w["case"], horizon_s=summary["horizon_s"]) if prop == "L1-REDUCED" else dict(w["case"])
+            out.append(dict(property=req, target=text, value=w["value"], inputs=inputs, reproduce=w["command"],
+                            trace=None))
+    return out
 
 
 def _run(test) -> dict:
@@ -228,12 +283,14 @@ def main(argv=None) -> int:
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--horizon", type=float, default=2.0)
     r.add_argument("--property", action="append", choices=PROPERTIES)
+    r.add_argument("--no-database", action="store_true", help="no example database (the run depends on the seed only)")
     p = sub.add_parser("replay", help="re-evaluate one recorded case")
     p.add_argument("cases")
     p.add_argument("--line", type=int, required=True)
     a = ap.parse_args(argv)
     if a.cmd == "run":
-        s = run_explore(a.examples, a.out, a.seed, a.horizon, tuple(a.property or PROPERTIES))
+        s = run_explore(a.examples, a.out, a.seed, a.horizon, tuple(a.property or PROPERTIES),
+                        database=not a.no_database)
         print(json.dumps({k: {kk: vv for kk, vv in v.items() if kk != "worst"} | {"worst_command": (v["worst"] or {}).get("command")}
                           for k, v in s["properties"].items()}, indent=1))
         return 1 if any(v["falsified"] for v in s["properties"].values()) else 0

@@ -190,6 +190,18 @@ def run_verify(out_dir: str | Path, quick: bool = False, jobs: int = 2, seed: in
     verdicts.append(_guard("LINEAR-ANALYSIS", _linear_verdict, quick))
     verdicts.append(_guard("PLANT-ORACLE", _oracle_verdict, 5 if quick else 20, seed))
 
+    # 4b. property-based exploration: reduced loop and closed-loop falsification (worst cases
+    # with the commands that reproduce them; informational, shown in the report)
+    prog.note("property-based exploration and closed-loop falsification")
+    exploration, exploration_traces = None, {}
+    try:
+        from . import falsify
+
+        exploration = falsify.exploration_bundle(out, quick, seed, jobs=jobs)
+        exploration_traces = falsify.exploration_traces(out)
+    except Exception as exc:  # noqa: BLE001
+        prog.note(f"exploration failed: {type(exc).__name__}: {exc}")
+
     # 5. documents
     duration = time.perf_counter() - t_start
     provenance = {"git_commit": _git_commit(), "packages": _packages(),
@@ -210,9 +222,9 @@ def run_verify(out_dir: str | Path, quick: bool = False, jobs: int = 2, seed: in
         "fmu_validation": {k: {"path": v.get("path", ""), "sha256": v.get("sha256"), "problems": v.get("problems", [])}
                            for k, v in fmu_info.items()},
     }
-    exploration = out / "exploration.json"
-    if exploration.is_file():
-        bundle["exploration"] = json.loads(exploration.read_text())
+    if exploration is not None:
+        bundle["exploration"] = exploration
+        bundle["traces"].update(exploration_traces)
     write_json(out / "results.json", bundle)
     write_json(out / "campaign.json", {"fig2": fig2, "stable_range": stable,
                                         "runs": [{k: v for k, v in r.items() if k not in ("t", "rot_error")}
