@@ -26,7 +26,8 @@ class QPResult:
     """x: solution (or None); y: constraint duals (None if not solved; y_i != 0 means row i of
     l <= C x <= u is active: < 0 at the lower, > 0 at the upper bound); ok: solved to tolerance;
     status: OSQP status text; iterations; solve_time_s: wall time of the OSQP call [s];
-    rho: OSQP's estimate of the best step size at the end (the next solve starts from it)."""
+    rho: OSQP's estimate of the best step size at the end (the next solve starts from it);
+    retried: the warm-started solve did not converge and a cold-started one ran after it."""
 
     x: np.ndarray | None
     ok: bool
@@ -35,6 +36,7 @@ class QPResult:
     solve_time_s: float
     y: np.ndarray | None = None
     rho: float | None = None
+    retried: bool = False
 
 
 #: OSQP's step size at the start of every solve (OSQP's default); adaptive rho may change it within a solve
@@ -63,7 +65,19 @@ class DenseQP:
 
     def solve(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, l: np.ndarray, u: np.ndarray,
               x0: np.ndarray | None = None, y0: np.ndarray | None = None, rho: float | None = None) -> QPResult:
-        """Solve from the warm start (x0, y0) (zeros if None) and step size rho (RHO0 if None).
+        """Solve from the warm start (x0, y0) and rho; if that does not converge, solve once more
+        from a cold start (zeros, RHO0) — a warm start far from the new optimum can stall ADMM
+        (found by the closed-loop falsification: 10000 iterations from a 1.78° tilt, 480 cold).
+        The result's iterations count both attempts; ``retried`` says whether the second ran."""
+        res = self._solve_once(H, g, C, l, u, x0, y0, rho)
+        if res.ok or (x0 is None and y0 is None and (rho is None or rho == RHO0)):
+            return res
+        cold = self._solve_once(H, g, C, l, u, None, None, None)
+        return QPResult(cold.x, cold.ok, cold.status, res.iterations + cold.iterations,
+                        res.solve_time_s + cold.solve_time_s, cold.y, cold.rho, True)
+
+    def _solve_once(self, H, g, C, l, u, x0, y0, rho) -> QPResult:
+        """One OSQP solve from the warm start (x0, y0) (zeros if None) and step size rho (RHO0 if None).
 
         The problem handed to OSQP is pre-conditioned (same minimiser, exactly): variables
         x = D z with D = diag(H)^(-1/2) (Jacobi), and every row of C scaled to unit norm. The

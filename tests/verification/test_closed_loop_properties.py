@@ -11,8 +11,10 @@ Measured at this commit: the V property holds wherever it was checked (worst
 at zero offset where V is rounding; 1.2e-13 in ``python -m verification.falsify run --examples 60
 --seed 0``, offsets up to 30°). Lemma 1's premises rarely hold at a tilted start (inputs at their
 bounds, or the (20) residual above its 0.05 tolerance), so most of those steps are not checked.
-Two counterexamples are pinned as strict xfails (they turn into failures once fixed): the robot
-tumbles from 15° about two horizontal axes, and OSQP stops at its iteration limit from a 1.8° tilt.
+One counterexample is pinned as a strict xfail (it turns into a failure once fixed): the robot
+tumbles from 15° about two horizontal axes at the home posture. A second one (OSQP at its
+iteration limit from a 1.8° tilt) was fixed by a cold-start retry in controller/qp.py and is now a
+regression test.
 """
 
 from __future__ import annotations
@@ -132,13 +134,11 @@ def test_known_counterexample_15deg_tilt_tumbles(urdf, model, controller_fmu):
     assert rot.max() < rot[0] + ROT_MARGIN and com.max() < COM_MAX, (math.degrees(rot.max()), com.max())
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "falsified (verification.falsify, 60-example search, seed 0): 1.78° about (0.969, 0, -0.247), "
-    "c0 = 38.8, c1 = 35.0: OSQP stops at its 10000-iteration limit at the second control step "
-    "(t = 0.01 s; 825, 10000, 480 iterations at steps 0-2) and the controller holds the safe input; "
-    "the run stays bounded (rotation error <= 2.2°, CoM error 1 mm). 1.5° and 2.0° nearby solve "
-    "(at most 1610 iterations)."))
-def test_known_counterexample_qp_iteration_limit(urdf, model, controller_fmu):
+def test_former_counterexample_qp_iteration_limit_now_solves(urdf, model, controller_fmu):
+    """Found by the falsification (60-example search, seed 0): 1.78° about (0.969, 0, -0.247),
+    c0 = 38.8, c1 = 35.0 — OSQP stopped at its 10000-iteration limit at the second control step
+    from the warm start and the controller held its safe input. Fixed in controller/qp.py: a
+    non-converged warm-started solve is repeated once from a cold start (3500 iterations here)."""
     axis = np.array([0.9690754704354682, 0.0, -0.24676452865084975])
     trace, _ = fly_tilted(urdf, model, controller_fmu, axis, math.radians(1.78), 38.8, 35.0)
     assert np.all(trace["qp_status"] == 0), (trace["t"][trace["qp_status"] != 0], trace["qp_iterations"][:3])
