@@ -255,15 +255,18 @@ def _run(test) -> dict:
         return dict(falsified=True, error=f"{type(e).__name__}: {e}"[:2000])
 
 
-def replay(cases_path, line: int) -> dict:
-    """Re-evaluate the case on line ``line`` (1-based, its ``index``) of a cases.jsonl."""
+def read_case_line(cases_path, line: int) -> dict:
+    """The JSON record on line ``line`` (1-based) of a cases .jsonl file (explore's or falsify's)."""
     with Path(cases_path).open() as f:
         for k, text in enumerate(f, start=1):
             if k == line:
-                rec = json.loads(text)
-                break
-        else:
-            raise ValueError(f"{cases_path}: no line {line}")
+                return json.loads(text)
+    raise ValueError(f"{cases_path}: no line {line}")
+
+
+def replay(cases_path, line: int) -> dict:
+    """Re-evaluate the case on line ``line`` (1-based, its ``index``) of a cases.jsonl."""
+    rec = read_case_line(cases_path, line)
     if rec["property"] == "L1-REDUCED":
         measures = evaluate_lemma1(ReducedCase.from_dict(rec["case"]), rec["horizon_s"])
     elif rec["property"] == "RANK":

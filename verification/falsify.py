@@ -58,7 +58,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .explore import RANK_RATIO_MIN, SV_JW_MIN, python_command
+from .explore import RANK_RATIO_MIN, SV_JW_MIN, python_command, read_case_line
 from .requirements import L1_CL_TOL  # V_{k+1} − V_k <= L1_CL_TOL·max(1, V_k), L1-CLOSED-LOOP
 from .robot_model import atomic_write_text
 
@@ -300,13 +300,7 @@ def run_falsify(n_examples: int, out_dir, seed: int | None = 0, horizon: float =
 
 def replay(cases_path, line: int, record_links: bool = True) -> dict:
     """Re-run the case on line ``line`` (1-based, its ``index``) of a falsify_cases.jsonl."""
-    with Path(cases_path).open() as f:
-        for k, text in enumerate(f, start=1):
-            if k == line:
-                rec = json.loads(text)
-                break
-        else:
-            raise ValueError(f"{cases_path}: no line {line}")
+    rec = read_case_line(cases_path, line)
     measures, _ = evaluate_case(rec["inputs"], record_links)
     return dict(index=rec["index"], inputs=rec["inputs"], measures=measures,
                 identical_to_recorded=measures == rec["measures"])
