@@ -11,21 +11,399 @@
  * what a master expects of a rejected call. Every other status passes through unchanged; log
  * messages are filtered as described at shim_logger.
  *
- * Built by fmus/build.py:  cc -shared -fPIC -O2 -I<fmpy/c-code> -DINNER_LIBRARY='"X_pythonfmu.so"'
- *                          fmi2_status_shim.c -o X.so -ldl
+ * The Python interpreter. pythonfmu's library does not link libpython: it expects the Python C API
+ * in the process and, when no interpreter runs yet, calls Py_Initialize() itself (pythonfmu-export,
+ * PyState.hpp), which knows nothing of the environment holding the FMU's requirements and aborts the
+ * process when it finds no standard library. So before the first fmi2Instantiate reaches pythonfmu
+ * (prepare_python, once per load of this library):
+ *   1. no Python C API in the process (a plain C host): dlopen the interpreter library recorded at
+ *      build time (JETCUB_LIBPYTHON, else its soname through the loader's search path; environment
+ *      variable JETCUB_FMU_LIBPYTHON overrides both) with RTLD_NOW | RTLD_GLOBAL, so that pythonfmu's
+ *      library and the extension modules (numpy, ...) resolve against it;
+ *   2. no interpreter initialized yet: start one through PyConfig (functions found with dlsym, the
+ *      struct layouts from the building interpreter's Python.h) with program_name = the Python
+ *      executable recorded at build time (JETCUB_PYTHON_EXECUTABLE; environment variable
+ *      JETCUB_FMU_PYTHON overrides it: an executable or an environment directory). Python then
+ *      computes its prefix, sys.path and site-packages (a venv's pyvenv.cfg and .pth files
+ *      included) as when that executable runs. It installs no signal handlers, leaves the host's C
+ *      stdio alone and is never finalized (extension modules cannot be re-initialized in one
+ *      process); pythonfmu finds it initialized and uses it (and does not finalize it either);
+ *   3. check that the modules the FMU imports (JETCUB_FMU_IMPORTS) are importable.
+ * A host that already runs Python (fmpy, libcosimpy in a Python process) keeps its own interpreter:
+ * steps 1 and 2 are skipped and the two variables are ignored. A failure in any step makes every
+ * fmi2Instantiate log what is missing and how to fix it through the master's logger (fmi2Error,
+ * FMI 2.0 section 2.1.5) and return NULL; nothing here exits or crashes the host.
+ *
+ * Built by fmus/build.py:  cc -shared -fPIC -O2 -I<fmpy/c-code> -I<Python include>
+ *                          -include <generated jetcub_fmu_env.h> -DINNER_LIBRARY='"X_pythonfmu.so"'
+ *                          fmi2_status_shim.c -o X.so -ldl -lpthread
+ * The generated header defines JETCUB_EMBED_PYTHON (Python.h available) and the JETCUB_* strings
+ * below; without it the shim only forwards to a Python the host already runs.
  */
+#ifdef JETCUB_EMBED_PYTHON
+#define PY_SSIZE_T_CLEAN
+#include <Python.h> /* first, as the Python C API asks; only types and prototypes are used */
+#endif
+#ifndef _GNU_SOURCE
 #define _GNU_SOURCE
+#endif
 #include <dlfcn.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "fmi2Functions.h"
 
 #ifndef INNER_LIBRARY
 #error "define INNER_LIBRARY, the file name of pythonfmu's library next to this one"
 #endif
+
+/* what the build recorded about the interpreter it ran in (all "" when compiled by hand) */
+#ifndef JETCUB_FMU_NAME
+#define JETCUB_FMU_NAME "this FMU" /* e.g. "JetcubController.fmu" */
+#endif
+#ifndef JETCUB_LIBPYTHON
+#define JETCUB_LIBPYTHON "" /* absolute path of the building interpreter's shared library */
+#endif
+#ifndef JETCUB_LIBPYTHON_SONAME
+#define JETCUB_LIBPYTHON_SONAME "" /* e.g. libpython3.11.so.1.0 */
+#endif
+#ifndef JETCUB_PYTHON_EXECUTABLE
+#define JETCUB_PYTHON_EXECUTABLE "" /* sys.executable of the build (a venv's bin/python) */
+#endif
+#ifndef JETCUB_PYTHON_PREFIX
+#define JETCUB_PYTHON_PREFIX "" /* its sys.prefix */
+#endif
+#ifndef JETCUB_PYTHON_VERSION
+#define JETCUB_PYTHON_VERSION "" /* major.minor, e.g. 3.11 */
+#endif
+#ifndef JETCUB_FMU_IMPORTS
+#define JETCUB_FMU_IMPORTS "" /* comma-separated top-level modules the FMU imports */
+#endif
+#ifndef JETCUB_NO_EMBEDDING_REASON
+#define JETCUB_NO_EMBEDDING_REASON "the shim was compiled without the Python headers"
+#endif
+
+#define ENV_PYTHON "JETCUB_FMU_PYTHON"
+#define ENV_LIBPYTHON "JETCUB_FMU_LIBPYTHON"
+#define MESSAGE_SIZE 4096
+
+/* where the FMU's requirements come from, for the messages below */
+#define HOW_TO_DEPLOY                                                                              \
+    "the requirements are listed in the FMU's resources/requirements.txt; 'pythonfmu deploy -f " \
+    JETCUB_FMU_NAME "' pip-installs them into the environment it runs in"
+
+static struct {
+    int ok;                   /* the interpreter runs and has the FMU's modules */
+    char error[MESSAGE_SIZE]; /* else: what is wrong and how to fix it */
+    char info[MESSAGE_SIZE];  /* which interpreter the FMU runs in (logged when debug logging is on) */
+} python;
+static pthread_once_t python_once = PTHREAD_ONCE_INIT;
+
+#ifdef JETCUB_EMBED_PYTHON
+
+/* the Python C API, resolved with dlsym (this library does not link libpython); the types come
+ * from Python.h, so a call through a pointer is checked like a direct call */
+#define PY_FUNCTIONS(X)                                                                            \
+    X(Py_IsInitialized) X(Py_GetVersion) X(PyPreConfig_InitPythonConfig) X(Py_PreInitialize)      \
+    X(PyConfig_InitPythonConfig) X(PyConfig_SetBytesString) X(PyConfig_Clear)                     \
+    X(Py_InitializeFromConfig) X(PyStatus_Exception) X(PyEval_SaveThread) X(PyGILState_Ensure)    \
+    X(PyGILState_Release) X(PyDict_New) X(PyDict_GetItemString) X(PyRun_StringFlags)              \
+    X(PyUnicode_AsUTF8) X(Py_DecRef) X(PyErr_Clear)
+
+static struct {
+#define PY_MEMBER(f) __typeof__(&f) p_##f;
+    PY_FUNCTIONS(PY_MEMBER)
+#undef PY_MEMBER
+} py;
+
+/* every function from `handle` (RTLD_DEFAULT: the process); the first missing one's name, or NULL */
+static const char* resolve_python(void* handle)
+{
+#define PY_RESOLVE(f)                                                                              \
+    if (!(py.p_##f = (__typeof__(&f))dlsym(handle, #f))) return #f;
+    PY_FUNCTIONS(PY_RESOLVE)
+#undef PY_RESOLVE
+    return NULL;
+}
+
+/* step 1: the interpreter library; 0 on success, else python.error is set */
+static int load_libpython(void)
+{
+    const char* env = getenv(ENV_LIBPYTHON);
+    const char* tried[2] = {NULL, NULL};
+    char errors[2][1024] = {"", ""};
+    void* handle = NULL;
+    if (env && *env) {
+        tried[0] = env;
+    } else {
+        tried[0] = *JETCUB_LIBPYTHON ? JETCUB_LIBPYTHON : NULL;
+        tried[1] = *JETCUB_LIBPYTHON_SONAME ? JETCUB_LIBPYTHON_SONAME : NULL;
+    }
+    for (int i = 0; i < 2 && !handle; ++i) {
+        if (!tried[i]) continue;
+        handle = dlopen(tried[i], RTLD_NOW | RTLD_GLOBAL);
+        if (!handle) snprintf(errors[i], sizeof errors[i], "%s", dlerror());
+    }
+    if (!handle) {
+        char attempts[2 * sizeof errors[0] + 8] = "";
+        for (int i = 0; i < 2; ++i)
+            if (tried[i]) {
+                size_t n = strlen(attempts);
+                snprintf(attempts + n, sizeof attempts - n, "%s%s", n ? "; " : "", errors[i]);
+            }
+        if (env && *env)
+            snprintf(python.error, sizeof python.error,
+                     "%s: cannot load the Python library %s=%s (%s); expected the path of a shared "
+                     "libpython%s (e.g. libpython%s.so.1.0); unset %s to use the one recorded at build (%s)",
+                     JETCUB_FMU_NAME, ENV_LIBPYTHON, env, attempts, JETCUB_PYTHON_VERSION, JETCUB_PYTHON_VERSION,
+                     ENV_LIBPYTHON, *JETCUB_LIBPYTHON ? JETCUB_LIBPYTHON : "none");
+        else if (!tried[0] && !tried[1])
+            snprintf(python.error, sizeof python.error,
+                     "%s: the host process runs no Python, and the FMU was built by a Python without a shared "
+                     "library (none recorded); set %s to the path of a shared libpython%s, or run the FMU in a "
+                     "Python host (fmpy) that has its requirements",
+                     JETCUB_FMU_NAME, ENV_LIBPYTHON, JETCUB_PYTHON_VERSION);
+        else
+            snprintf(python.error, sizeof python.error,
+                     "%s: the host process runs no Python, and the Python library recorded at build cannot be "
+                     "loaded (%s); install Python %s with its shared library %s, or set %s to the path of a "
+                     "shared libpython%s",
+                     JETCUB_FMU_NAME, attempts, JETCUB_PYTHON_VERSION, JETCUB_LIBPYTHON_SONAME, ENV_LIBPYTHON,
+                     JETCUB_PYTHON_VERSION);
+        return -1;
+    }
+    const char* missing = resolve_python(handle);
+    if (missing) {
+        snprintf(python.error, sizeof python.error,
+                 "%s: the Python library %s has no symbol %s; expected a shared libpython%s (3.8 or newer)",
+                 JETCUB_FMU_NAME, (env && *env) ? env : JETCUB_LIBPYTHON, missing, JETCUB_PYTHON_VERSION);
+        return -1;
+    }
+    return 0; /* the handle stays open: the interpreter lives until the process exits */
+}
+
+/* before PyConfig is used: the library must be the Python version whose Python.h the shim was
+ * compiled with (the struct layouts) and that the FMU was built with; 0 if it is */
+static int check_version(void)
+{
+    const char* version = py.p_Py_GetVersion(); /* callable before initialization */
+    char expected[16];
+    int n = snprintf(expected, sizeof expected, "%d.%d.", PY_MAJOR_VERSION, PY_MINOR_VERSION);
+    if (strncmp(version, expected, (size_t)n) == 0) return 0;
+    Dl_info info;
+    const char* lib = dladdr((void*)py.p_Py_GetVersion, &info) && info.dli_fname ? info.dli_fname : "?";
+    snprintf(python.error, sizeof python.error,
+             "%s: the Python library %s is Python %.20s; the FMU was built with Python %d.%d: expected a "
+             "libpython%d.%d (set %s to one)",
+             JETCUB_FMU_NAME, lib, version, PY_MAJOR_VERSION, PY_MINOR_VERSION, PY_MAJOR_VERSION, PY_MINOR_VERSION,
+             ENV_LIBPYTHON);
+    return -1;
+}
+
+static int is_executable_file(const char* path)
+{
+    struct stat st;
+    return stat(path, &st) == 0 && S_ISREG(st.st_mode) && access(path, X_OK) == 0;
+}
+
+/* the Python executable whose environment the FMU uses: JETCUB_FMU_PYTHON or the recorded one */
+static int python_executable(char* out, size_t size, const char** source)
+{
+    const char* env = getenv(ENV_PYTHON);
+    const char* path = (env && *env) ? env : JETCUB_PYTHON_EXECUTABLE;
+    *source = (env && *env) ? ENV_PYTHON : "recorded at build";
+    if (!*path) {
+        snprintf(python.error, sizeof python.error,
+                 "%s: no Python executable was recorded at build; set %s to the Python executable (or the "
+                 "venv directory) of a Python %s environment with the FMU's requirements (%s)",
+                 JETCUB_FMU_NAME, ENV_PYTHON, JETCUB_PYTHON_VERSION, HOW_TO_DEPLOY);
+        return -1;
+    }
+    struct stat st;
+    if (stat(path, &st) != 0) {
+        if (env && *env)
+            snprintf(python.error, sizeof python.error,
+                     "%s: %s=%s does not exist; expected the Python executable (e.g. <venv>/bin/python) or the "
+                     "environment directory of a Python %s environment with the FMU's requirements (%s)",
+                     JETCUB_FMU_NAME, ENV_PYTHON, path, JETCUB_PYTHON_VERSION, HOW_TO_DEPLOY);
+        else
+            snprintf(python.error, sizeof python.error,
+                     "%s: the Python environment recorded at build (%s) is gone: %s does not exist; set %s to "
+                     "the Python executable (e.g. <venv>/bin/python) or the environment directory of a Python %s "
+                     "environment with the FMU's requirements (%s), or rebuild the FMU",
+                     JETCUB_FMU_NAME, JETCUB_PYTHON_PREFIX, path, ENV_PYTHON, JETCUB_PYTHON_VERSION, HOW_TO_DEPLOY);
+        return -1;
+    }
+    if (S_ISDIR(st.st_mode)) {
+        const char* names[] = {"bin/python" JETCUB_PYTHON_VERSION, "bin/python3", "bin/python"};
+        for (size_t i = 0; i < sizeof names / sizeof names[0]; ++i) {
+            snprintf(out, size, "%s%s%s", path, path[strlen(path) - 1] == '/' ? "" : "/", names[i]);
+            if (is_executable_file(out)) return 0;
+        }
+        snprintf(python.error, sizeof python.error,
+                 "%s: %s (%s) is a directory without bin/python%s, bin/python3 or bin/python; expected a Python "
+                 "executable or an environment (venv) directory",
+                 JETCUB_FMU_NAME, path, *source, JETCUB_PYTHON_VERSION);
+        return -1;
+    }
+    if (!is_executable_file(path)) {
+        snprintf(python.error, sizeof python.error,
+                 "%s: the Python executable %s (%s) is not an executable file; expected a Python %s "
+                 "executable such as <venv>/bin/python",
+                 JETCUB_FMU_NAME, path, *source, JETCUB_PYTHON_VERSION);
+        return -1;
+    }
+    snprintf(out, size, "%s", path);
+    return 0;
+}
+
+static void status_error(const char* what, PyStatus status, const char* executable, const char* source)
+{
+    snprintf(python.error, sizeof python.error,
+             "%s: starting Python from %s (%s) failed in %s: %s%s%s; expected a Python %s installation or "
+             "environment (standard library included) with the FMU's requirements: set %s to its executable",
+             JETCUB_FMU_NAME, executable, source, what, status.func ? status.func : "",
+             status.func ? ": " : "", status.err_msg ? status.err_msg : "(no message)", JETCUB_PYTHON_VERSION,
+             ENV_PYTHON);
+}
+
+/* step 2: start the interpreter; 0 on success (GIL released), else python.error is set */
+static int start_python(char* executable, size_t size, const char** source)
+{
+    if (python_executable(executable, size, source) != 0) return -1;
+    PyPreConfig preconfig;
+    py.p_PyPreConfig_InitPythonConfig(&preconfig);
+    preconfig.parse_argv = 0;
+    preconfig.coerce_c_locale = 0; /* PEP 538 coercion would set LC_CTYPE in the host's environment */
+    PyStatus status = py.p_Py_PreInitialize(&preconfig);
+    if (py.p_PyStatus_Exception(status)) {
+        status_error("Py_PreInitialize", status, executable, *source);
+        return -1;
+    }
+    PyConfig config;
+    py.p_PyConfig_InitPythonConfig(&config);
+    config.parse_argv = 0;
+    config.install_signal_handlers = 0; /* the host owns SIGINT */
+    config.configure_c_stdio = 0;       /* and its stdio */
+    status = py.p_PyConfig_SetBytesString(&config, &config.program_name, executable);
+    if (!py.p_PyStatus_Exception(status)) status = py.p_Py_InitializeFromConfig(&config);
+    py.p_PyConfig_Clear(&config);
+    if (py.p_PyStatus_Exception(status)) {
+        status_error("Py_InitializeFromConfig", status, executable, *source);
+        return -1;
+    }
+    return 0;
+}
+
+/* step 3, with the GIL: "" if every module of JETCUB_FMU_IMPORTS is found, else what is missing; a
+ * description of the interpreter in python.info */
+static const char CHECK[] =
+    "import importlib.util, sys\n"
+    "missing = []\n"
+    "for name in '" JETCUB_FMU_IMPORTS "'.split(','):\n"
+    "    try:\n"
+    "        if name and importlib.util.find_spec(name) is None:\n"
+    "            missing.append(name)\n"
+    "    except Exception as exc:\n"
+    "        missing.append(f'{name} ({type(exc).__name__}: {exc})')\n"
+    "where = (f'the Python environment {sys.prefix} (interpreter {sys.executable}, Python '\n"
+    "         f'{sys.version.split()[0]})')\n"
+    "missing = f'{where} has no module ' + ', '.join(missing) if missing else ''\n";
+
+static void check_modules(int started_here, const char* executable, const char* source)
+{
+    PyGILState_STATE gil = py.p_PyGILState_Ensure();
+    PyObject* ns = py.p_PyDict_New();
+    PyObject* done = ns ? py.p_PyRun_StringFlags(CHECK, Py_file_input, ns, ns, NULL) : NULL;
+    PyObject* missing = done ? py.p_PyDict_GetItemString(ns, "missing") : NULL;
+    PyObject* where = done ? py.p_PyDict_GetItemString(ns, "where") : NULL;
+    const char* text = missing ? py.p_PyUnicode_AsUTF8(missing) : NULL;
+    const char* place = where ? py.p_PyUnicode_AsUTF8(where) : NULL;
+    if (!done || !text || !place) {
+        /* the check itself failed: leave the verdict to pythonfmu's import of the slave */
+        py.p_PyErr_Clear();
+        python.ok = 1;
+    } else if (*text) {
+        if (started_here)
+            snprintf(python.error, sizeof python.error,
+                     "%s: %s (started from %s, %s); install the missing packages there (%s), or set %s to "
+                     "the Python executable (e.g. <venv>/bin/python) or the environment directory of a Python %s "
+                     "environment that has them",
+                     JETCUB_FMU_NAME, text, executable, source, HOW_TO_DEPLOY, ENV_PYTHON, JETCUB_PYTHON_VERSION);
+        else
+            snprintf(python.error, sizeof python.error,
+                     "%s: %s, the host's interpreter the FMU runs in; install the missing packages there (%s)",
+                     JETCUB_FMU_NAME, text, HOW_TO_DEPLOY);
+    } else {
+        python.ok = 1;
+        snprintf(python.info, sizeof python.info, "%s runs in %s%s%s%s", JETCUB_FMU_NAME, place,
+                 started_here ? ", started by the FMU from " : ", the host's interpreter",
+                 started_here ? executable : "", started_here ? (strcmp(source, ENV_PYTHON) == 0
+                                                                     ? " (" ENV_PYTHON ")"
+                                                                     : " (recorded at build)")
+                                                              : "");
+    }
+    if (ns) py.p_Py_DecRef(ns);
+    if (done) py.p_Py_DecRef(done);
+    py.p_PyGILState_Release(gil);
+}
+
+static void prepare_python(void)
+{
+    char executable[4096] = "";
+    const char* source = "";
+    int started_here = 0;
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized")) {
+        if (resolve_python(RTLD_DEFAULT) != NULL) {
+            python.ok = 1; /* the host's Python predates the 3.8 API used here: use it as pythonfmu does */
+            return;
+        }
+    } else if (load_libpython() != 0) { /* step 1 */
+        return;
+    }
+    if (!py.p_Py_IsInitialized()) { /* step 2 */
+        if (check_version() != 0 || start_python(executable, sizeof executable, &source) != 0) return;
+        started_here = 1;
+    }
+    check_modules(started_here, executable, source); /* step 3 */
+    if (started_here) py.p_PyEval_SaveThread(); /* release the GIL: pythonfmu takes it per call */
+}
+
+#else /* !JETCUB_EMBED_PYTHON */
+
+static void prepare_python(void)
+{
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized")) {
+        python.ok = 1; /* the host's Python (the only case this build supports) */
+        return;
+    }
+    snprintf(python.error, sizeof python.error,
+             "%s: the host process runs no Python and this FMU cannot start one: %s; run it in a Python host "
+             "(fmpy) that has its requirements, preload a libpython (LD_PRELOAD) and set PYTHONPATH, or rebuild "
+             "it where Python's headers (Python.h) are installed",
+             JETCUB_FMU_NAME, JETCUB_NO_EMBEDDING_REASON);
+}
+
+#endif
+
+/* a message for the master's logger: FMI 2.0 section 2.1.5 makes `message` a printf format, so a
+ * '%' of a path is doubled */
+static void log_plain(const fmi2CallbackFunctions* f, fmi2String instanceName, fmi2Status status,
+                      fmi2String category, const char* text)
+{
+    char escaped[2 * MESSAGE_SIZE];
+    size_t j = 0;
+    for (size_t i = 0; text[i] && j + 2 < sizeof escaped; ++i) {
+        if (text[i] == '%') escaped[j++] = '%';
+        escaped[j++] = text[i];
+    }
+    escaped[j] = '\0';
+    if (f && f->logger) f->logger(f->componentEnvironment, instanceName, status, category, escaped);
+}
 
 #define MAX_CATEGORIES 16
 
@@ -42,7 +420,7 @@ typedef struct {
 /* pythonfmu's functions */
 static struct {
     void* handle;
-    char error[1024];
+    char error[MESSAGE_SIZE];
     fmi2InstantiateTYPE* Instantiate;
     fmi2FreeInstanceTYPE* FreeInstance;
     fmi2SetDebugLoggingTYPE* SetDebugLogging;
@@ -82,7 +460,7 @@ static pthread_once_t load_once = PTHREAD_ONCE_INIT;
 #define LOAD(name)                                                                           \
     inner.name = (fmi2##name##TYPE*)dlsym(inner.handle, "fmi2" #name);                      \
     if (!inner.name) {                                                                       \
-        snprintf(inner.error, sizeof inner.error, "%s has no symbol fmi2" #name, path);      \
+        snprintf(inner.error, sizeof inner.error, "%.3000s has no symbol fmi2" #name, path); \
         inner.handle = NULL;                                                                 \
         return;                                                                              \
     }
@@ -163,11 +541,17 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions* functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
+    if (!functions) return NULL; /* FMI 2.0 section 2.1.5: the callbacks are required */
+    /* the interpreter first: pythonfmu's library needs the Python C API to load at all */
+    pthread_once(&python_once, prepare_python);
+    if (!python.ok) {
+        log_plain(functions, instanceName, fmi2Error, "logStatusError", python.error);
+        return NULL;
+    }
+    if (loggingOn == fmi2True && python.info[0]) log_plain(functions, instanceName, fmi2OK, "logAll", python.info);
     pthread_once(&load_once, load_inner);
     if (!inner.handle) {
-        if (functions && functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal, "logStatusFatal",
-                              inner.error);
+        log_plain(functions, instanceName, fmi2Fatal, "logStatusFatal", inner.error);
         return NULL;
     }
     Wrapper* w = (Wrapper*)calloc(1, sizeof(Wrapper));
