@@ -13,7 +13,10 @@ Inputs: u1_<jet> = dT/dt [N/s], u2_<joint> = ds*/dt [rad/s], held over the commu
 Outputs (the state at the communication point, paper convention, inertial frame I):
   I_p_B_*, I_q_B_{x,y,z,w} (w >= 0), I_R_B_{11..33}, I_v_B_*, I_omega_B_*, s_<joint>,
   ds_<joint>, T_<jet>, and DART's CoM I_p_G_*, I_v_G_*, jet points jet_p_<jet>_* and thrust
-  directions jet_l_<jet>_*, rate_saturations (physics steps with a clipped |u1|).
+  directions jet_l_<jet>_*, rate_saturations (physics steps with a clipped |u1|), and JetPlant's
+  clip counters since initialization: thrust_clip_count_<jet>, thrust_clip_max_<jet> [N],
+  joint_clip_count_<joint>, joint_clip_max_<joint> [rad/s] (Integer counts are one variable
+  each: the FMI layer labels Real groups only).
 
 Timing (FMI 2.0 §4.2.2): fmi2DoStep(t, h) requires h = m·dt (m >= 1 integer) and t = start +
 (physics steps so far)·dt; it holds the inputs for m physics steps (JetPlant.advance) and the
@@ -21,7 +24,8 @@ outputs are then the state at t + h. A step that fails (e.g. the plant diverges)
 state it started from and returns fmi2Error.
 
 FMU state (fmi2GetFMUstate): DART's generalized positions and velocities, the thrusts, the
-eq. (9) integral, the step counters and the world time — everything JetPlant.advance reads.
+eq. (9) integral, the step and clip counters and the world time — everything JetPlant.advance
+reads or counts.
 """
 
 from __future__ import annotations
@@ -58,6 +62,8 @@ QUAT = ("x", "y", "z", "w")
 MAT3 = tuple(f"{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3))
 URDF_NAME = "robot.urdf"
 START = ("I_p_B0", "I_R_B0", "I_v_B0", "I_omega_B0", "s0", "ds0", "T0")
+#: JetPlant's clip counter arrays and their dtypes (FMU state)
+CLIP_COUNTERS = {"thrust_clip_count": int, "thrust_clip_max": float, "joint_clip_count": int, "joint_clip_max": float}
 
 
 def plant_groups(joint_names, jet_names, home) -> list:
@@ -111,6 +117,17 @@ def plant_groups(joint_names, jet_names, home) -> list:
                  "1") for k in K]
     groups.append(Group("rate_saturations", (), INTEGER, OUT, DISCRETE, "physics steps so far in which some "
                         "|u1| exceeded its jet's rate limit (clipped)", start=0, initial=_layer.EXACT))
+    groups.append(Group("thrust_clip_max", K, REAL, OUT, DISCRETE, "largest |clipped - unclipped| so far of jet "
+                        "{label}'s thrust update T <- clip(T + rate dt, T_min, T_max) [N]", "N", start=0.0,
+                        initial=_layer.EXACT))
+    groups.append(Group("joint_clip_max", J, REAL, OUT, DISCRETE, "largest change so far of joint {label}'s "
+                        "commanded velocity by its position-limit clip [rad/s]", "rad/s", start=0.0,
+                        initial=_layer.EXACT))
+    groups += [Group(f"thrust_clip_count_{k}", (), INTEGER, OUT, DISCRETE, "physics steps so far in which the clip "
+                     f"to [T_min, T_max] changed jet {k}'s thrust", start=0, initial=_layer.EXACT) for k in K]
+    groups += [Group(f"joint_clip_count_{j}", (), INTEGER, OUT, DISCRETE, "physics steps so far in which the "
+                     f"position limit of joint {j} changed its commanded velocity", start=0, initial=_layer.EXACT)
+               for j in J]
     return groups
 
 
@@ -182,6 +199,11 @@ class JetcubPlant(Fmi2Slave):
         for k, name in enumerate(self.jet_names):
             x[f"jet_p_{name}"][:], x[f"jet_l_{name}"][:] = p[k], l[k]
         x["rate_saturations"] = int(pl.rate_saturations)
+        x["thrust_clip_max"][:], x["joint_clip_max"][:] = pl.thrust_clip_max, pl.joint_clip_max
+        for name, count in zip(self.jet_names, pl.thrust_clip_count.tolist()):
+            x[f"thrust_clip_count_{name}"] = count
+        for name, count in zip(pl.joint_names, pl.joint_clip_count.tolist()):
+            x[f"joint_clip_count_{name}"] = count
 
     # JetPlant has no state API: these read/write exactly what JetPlant.advance depends on.
     def _snapshot(self) -> dict:
@@ -189,7 +211,8 @@ class JetcubPlant(Fmi2Slave):
         return {"positions": [float(v) for v in pl.skel.getPositions()],
                 "velocities": [float(v) for v in pl.skel.getVelocities()], "T": [float(v) for v in pl.T],
                 "z_s": [float(v) for v in pl.z_s], "steps": int(pl.steps),
-                "rate_saturations": int(pl.rate_saturations), "world_time": float(pl.world.getTime())}
+                "rate_saturations": int(pl.rate_saturations), "world_time": float(pl.world.getTime()),
+                "clips": {name: getattr(pl, name).tolist() for name in CLIP_COUNTERS}}
 
     def _restore(self, snap: dict) -> None:
         pl = self.plant
@@ -200,6 +223,8 @@ class JetcubPlant(Fmi2Slave):
         pl.T = np.array(snap["T"], dtype=float)
         pl.z_s = np.array(snap["z_s"], dtype=float)
         pl.steps, pl.rate_saturations = int(snap["steps"]), int(snap["rate_saturations"])
+        for name, dtype in CLIP_COUNTERS.items():
+            setattr(pl, name, np.array(snap["clips"][name], dtype=dtype))
 
     # --- FMI hooks ----------------------------------------------------------------------------
     def preview(self) -> None:

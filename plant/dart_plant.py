@@ -6,11 +6,24 @@ Inputs, held constant between control steps (paper, Assumption 1):
 
 Per physics step k (dt = ``PlantConfig.dt``):
   1. each jet k pushes with F_k = l_k(q) T_k at its frame origin (applied in the jet body's own
-     frame as a_k T_k, so l_k = I_R_k a_k exactly; DART clears external forces every step);
+     frame as a_k T_k, so l_k = I_R_k a_k exactly);
   2. joints follow u2: ``ideal`` mode with DART VELOCITY actuators, ``torque`` mode with the
-     paper's eq. (9); in both modes a joint stops at its position limit;
-  3. DART integrates one step (semi-implicit Euler);
+     paper's eq. (9); in both modes a joint stops at its position limit: the command is
+     clip(u2, min(0, (s_lower − s)/dt), max(0, (s_upper − s)/dt)) at the step's s;
+  3. DART integrates one step (semi-implicit Euler); the state must stay finite with every
+     |generalized velocity| < DIVERGED_VELOCITY, else :class:`PlantDiverged`;
   4. thrusts integrate T ← clip(T + clip(u1, ±rate_max) dt, T_min, T_max).
+
+Speed (``JetPlant.advance``, see benchmarks/bench_plant.py): u1 and u2 are constant over a call,
+so steps 1, 2 and 4 are planned once per call, giving the same numbers, bit for bit, as doing
+them step by step: the thrust sequence is a running sum checked against the recursion; a joint
+that cannot reach a limit during the call keeps u2 exactly (only joints that may reach one are
+clipped step by step); in ``ideal`` mode DART keeps the jet forces and joint commands from step
+to step (``world.step(False)``), so they are only set when they change, and the call's last step
+clears them as ``world.step()`` does. The divergence test is one dot product per step. JetPlant
+owns the skeleton's external forces and commands: a force added to ``skel`` from outside before
+a call is dropped on a jet body and acts for the whole call on any other (before this planning it
+acted for the call's first step); nothing in jetcub does that.
 
 State output (:class:`PlantState`) is in the paper's convention; DART's FreeJoint coordinates
 (positions [rotation vector, I_p_B], velocities [I_omega_B, I_v_B], both in WORLD axes) are
@@ -42,6 +55,17 @@ class PlantDiverged(RuntimeError):
 
 #: |generalized velocity| above which the state counts as diverged [rad/s, m/s]
 DIVERGED_VELOCITY = 1e4
+#: A joint is clipped step by step in an ``ideal``-mode call when its predicted travel toward a
+#: limit, n dt |u2| (1 + _TRAVEL_REL) + _TRAVEL_ABS + n _TRAVEL_ABS_PER_STEP [rad], reaches the
+#: limit. DART's VELOCITY actuator sets ṡ = ṡ + ((u2 − ṡ)/dt) dt (a few ulp from u2) and
+#: semi-implicit Euler adds dt ṡ per step (a few ulp of s per step): the margins exceed that
+#: round-off by > 1e5, so every other joint's command is u2 itself at every step of the call.
+_TRAVEL_REL = 1e-9
+_TRAVEL_ABS = 1e-9  # [rad]
+_TRAVEL_ABS_PER_STEP = 1e-14  # [rad per step]
+#: advance() plans at most this many physics steps at once (a longer call is split, with the same
+#: numbers: grouping steps into calls changes nothing)
+_BLOCK_STEPS = 1000
 JOINT_MODES = ("ideal", "torque")
 
 
@@ -164,18 +188,38 @@ def _check_vector(name: str, v, size: int) -> np.ndarray:
     arr = np.asarray(v, dtype=float)
     if arr.shape != (size,):
         raise ValueError(f"plant input '{name}': shape {arr.shape}; expected ({size},)")
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise ValueError(f"plant input '{name}': element {i} = {float(arr[i])!r}; expected finite numbers")
+    if not math.isfinite(arr.dot(arr)):  # a finite v·v means every element is finite
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"plant input '{name}': element {i} = {float(arr[i])!r}; expected finite numbers")
     return arr
+
+
+try:  # the ufunc that np.clip calls (np.clip adds ~1.5 µs of Python per call); same numbers
+    _clip = np._core.umath.clip
+except AttributeError:  # pragma: no cover - other numpy layouts
+    _clip = np.clip
 
 
 class JetPlant:
     """DART simulation of the jet-powered iCub. One instance = one world with one robot.
 
     Attributes: ``joint_names`` (CONTROLLED order), ``jets``, ``n``, ``m``, ``mass`` [kg],
-    ``home`` (s [rad]), ``s_lower``/``s_upper`` [rad], ``config``.
+    ``home`` (s [rad]), ``s_lower``/``s_upper`` [rad], ``config``; ``T`` (m,) thrusts [N],
+    ``steps`` (physics steps since the last reset).
+
+    Clip counters, physics steps since the last :meth:`reset` (``trim`` resets too); a step that
+    raised :class:`PlantDiverged` counts its joint command but not its thrust update:
+
+    ``rate_saturations`` int
+        steps in which some |u1_k| exceeded the jet's rate_max (u1 clipped to ±rate_max).
+    ``thrust_clip_count`` (m,) int, ``thrust_clip_max`` (m,) float [N]
+        steps in which T_k ← clip(T_k + rate_k dt, T_min, T_max) changed jet k's thrust
+        (clipped ≠ unclipped), and the largest |clipped − unclipped| of jet k.
+    ``joint_clip_count`` (n,) int, ``joint_clip_max`` (n,) float [rad/s]
+        steps in which the joint-limit clipping (step 2 of the module docstring) changed joint
+        i's commanded velocity u2_i, and the largest |clipped − u2_i| (CONTROLLED order).
     """
 
     def __init__(self, urdf: str | Path, config: PlantConfig | None = None):
@@ -223,12 +267,16 @@ class JetPlant:
             joint = skel.getJoint(self.joint_names[list(self.dof).index(i)])
             joint.setActuatorType(actuator)
             joint.setLimitEnforcement(True)
-        self._zero6 = np.zeros(6)
-        self._cmd = np.zeros(6 + self.n)
+        self._rate_min = -self._rate_max
+        self._axes_row = self._axes[None, :, :]  # (1, m, 3), broadcasts over steps
+        self._s_mid = 0.5 * (self.s_lower + self.s_upper)  # [rad], for _may_reach_limit
+        self._s_half = 0.5 * (self.s_upper - self.s_lower)
+        self._jet_calls = [(body.clearExternalForces, body.addExtForce) for body in self._jet_bodies]
+        self._zero3 = np.zeros(3)  # force offset in the jet frame [m]
+        self._cmd = np.zeros(6 + self.n)  # DART commands: base 0, joints velocity [rad/s] or torque [N m]
         self.T = np.zeros(self.m)
         self.z_s = np.zeros(self.n)  # eq. (9) integral of (ds − ds*) [rad], torque mode
         self.steps = 0
-        self.rate_saturations = 0  # physics steps in which some |u1| exceeded rate_max
         self.reset()
 
     # --- state ---------------------------------------------------------------------------
@@ -269,7 +317,11 @@ class JetPlant:
         self.T = T.astype(float).copy()
         self.z_s = np.zeros(self.n)
         self.steps = 0
-        self.rate_saturations = 0
+        self.rate_saturations = 0  # see the class docstring for the counters
+        self.thrust_clip_count = np.zeros(self.m, dtype=int)
+        self.thrust_clip_max = np.zeros(self.m)  # [N]
+        self.joint_clip_count = np.zeros(self.n, dtype=int)
+        self.joint_clip_max = np.zeros(self.n)  # [rad/s]
 
     def state(self) -> PlantState:
         """The current state in the paper's convention."""
@@ -282,43 +334,156 @@ class JetPlant:
 
     # --- stepping ------------------------------------------------------------------------
     def advance(self, u1, u2, n_steps: int = 1) -> None:
-        """Hold (u1 [N/s], u2 [rad/s]) for ``n_steps`` physics steps. Inputs are checked first."""
+        """Hold (u1 [N/s], u2 [rad/s]) for ``n_steps`` physics steps. Inputs are checked first.
+
+        Raises :class:`PlantDiverged` at the first bad physics step; the plant is then left as
+        that step made it (``steps`` counts it; ``T`` and the thrust counters hold the steps
+        before it, whose thrust updates happened).
+        """
         u1 = _check_vector("u1", u1, self.m)
         u2 = _check_vector("u2", u2, self.n)
         if not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
             raise ValueError(f"plant input 'n_steps' = {n_steps!r}; expected an integer >= 1")
-        rate = np.clip(u1, -self._rate_max, self._rate_max)
-        saturated = bool(np.any(rate != u1))
-        dt = self.config.dt
-        torque = self.config.joint_mode == "torque"
-        for _ in range(n_steps):
-            self._apply_jets()
-            if torque:
-                self._apply_torques(u2)
-            else:
-                self._apply_velocities(u2)
-            self.world.step()
-            self.steps += 1
-            v = self.skel.getVelocities()
-            if not (np.all(np.isfinite(v)) and np.abs(v).max() < DIVERGED_VELOCITY):
-                raise PlantDiverged(self.steps * dt, "non-finite or |velocity| >= "
+        rate = _clip(u1, self._rate_min, self._rate_max)
+        saturated = rate.tobytes() != u1.tobytes() and bool((rate != u1).any())  # same bits: same values
+        run = self._run_torque if self.config.joint_mode == "torque" else self._run_ideal
+        remaining = int(n_steps)
+        while remaining:  # blocks of at most _BLOCK_STEPS steps (bounded memory for the plans)
+            n = min(remaining, _BLOCK_STEPS)
+            thrust = self._plan_thrusts(rate, n)
+            done = run(thrust.forces, u2)  # physics steps that did not diverge
+            thrust.commit(self, done)  # 4. their thrust updates
+            self.rate_saturations += saturated * done
+            if done < n:
+                raise PlantDiverged(self.steps * self.config.dt, "non-finite or |velocity| >= "
                                     f"{DIVERGED_VELOCITY:g} in DART's generalized velocities")
-            self.rate_saturations += saturated
-            np.clip(self.T + rate * dt, self._T_min, self._T_max, out=self.T)
+            remaining -= n
 
-    def _apply_jets(self) -> None:
-        for body, axis, T in zip(self._jet_bodies, self._axes, self.T):
-            body.addExtForce(axis * T, self._zero6[:3], True, True)
+    def _plan_thrusts(self, rate: np.ndarray, n: int) -> _ThrustBlock:
+        """Steps 1 and 4 for a whole call: T_k (k = 0..n) of T_{k+1} = clip(T_k + rate dt, T_min, T_max)
+        [N], bit for bit as step by step, the jet forces a_k T_k [N] of each step (jet frame) and
+        the clip events.
+
+        If one update leaves T unchanged (rate 0, or every moving jet held at its bound), T is a
+        fixed point for the whole call. Else a running sum (np.add.accumulate adds in sequence,
+        as the recursion does) then a clip gives a candidate sequence, accepted only if one
+        recursion step from each T_k gives T_{k+1} with the same bits (so it is the recursion's
+        own result); otherwise the recursion runs step by step.
+        """
+        dT = rate * self.config.dt  # [N] per step
+        lo, hi = self._T_min, self._T_max
+        T0 = self.T.copy()
+        unclipped = T0 + dT
+        T1 = _clip(unclipped, lo, hi)
+        if T1.tobytes() == T0.tobytes():
+            F = self._axes * T0[:, None]  # a_k T_k, the product the per-step code computed
+            clip = None if T1.tobytes() == unclipped.tobytes() else T1 - unclipped  # the same every step
+            return _ThrustBlock(T0, None, [F] * n, clip)
+        seq = np.empty((n + 1, self.m))
+        seq[0] = T0
+        seq[1:] = dT
+        np.add.accumulate(seq, axis=0, out=seq)
+        after = seq[1:]  # T_1 .. T_n
+        _clip(after, lo, hi, out=after)
+        unclipped = seq[:-1] + dT
+        clipped = _clip(unclipped, lo, hi)
+        if clipped.tobytes() != after.tobytes():  # not the recursion's numbers: step by step
+            for k in range(n):
+                seq[k + 1] = _clip(seq[k] + dT, lo, hi)
+            unclipped, clipped = seq[:-1] + dT, after
+        clip = None if clipped.tobytes() == unclipped.tobytes() else clipped - unclipped
+        F = self._axes_row * seq[:-1, :, None]  # (n, m, 3): a_k T_k of every step, elementwise
+        return _ThrustBlock(T0, seq, F, clip)
+
+    def _may_reach_limit(self, u2: np.ndarray, n: int) -> np.ndarray:
+        """Joints (bool, CONTROLLED order) that might come within one step of u2 of a position
+        limit during n steps from the current s [rad]: distance to the nearer limit,
+        (s_upper − s_lower)/2 − |s − (s_lower + s_upper)/2|, <= the travel n dt |u2| [rad] with
+        the _TRAVEL_* margins (which also cover the rounding of this test, ~1e-16 rad)."""
+        s = self.skel.getPositions()[self.dof]
+        travel = (n * self.config.dt * (1.0 + _TRAVEL_REL)) * np.abs(u2) + (_TRAVEL_ABS + n * _TRAVEL_ABS_PER_STEP)
+        return np.abs(s - self._s_mid) + travel >= self._s_half
+
+    def _run_ideal(self, forces: list | np.ndarray, u2: np.ndarray) -> int:
+        """Steps 1-3 with VELOCITY actuators, one step per entry of ``forces`` (the (m, 3) jet
+        forces of the step). Returns the number of steps that did not diverge.
+
+        ``world.step(False)`` keeps the jet forces and joint commands for the next step, so
+        they are only set when they change: the jet wrench, given with the force and the offset
+        in the body frame, is stored as is (it does not depend on the pose), and a body cleared
+        then added to holds the same bits as after world.step()'s clear. The call's last step
+        (or a diverged one) clears forces and commands as ``world.step()`` does. The joint forces
+        that ``world.step()`` also clears are not inputs here: DART overwrites them with its
+        inverse dynamics for VELOCITY joints, and sets the base FreeJoint's (FORCE actuator)
+        from its command, which is 0.
+        """
+        n, dt, skel, cmd, dof = len(forces), self.config.dt, self.skel, self._cmd, self.dof
+        # 2. a joint that cannot reach a limit keeps u2_i: (s_lower − s)/dt < u2_i < (s_upper − s)/dt
+        #    holds at every step, where clip(u2_i, ...) returns u2_i itself
+        cmd[dof] = u2
+        limited = None
+        near = self._may_reach_limit(u2, n)
+        if near.any():
+            r = np.flatnonzero(near)
+            limited = (dof[r], u2[r], self.s_lower[r], self.s_upper[r], r)
+        set_commands, step, get_positions = skel.setCommands, self.world.step, skel.getPositions
+        get_velocities, jets, z = skel.getVelocities, self._jet_calls, self._zero3
+        lim2 = DIVERGED_VELOCITY * DIVERGED_VELOCITY
+        set_commands(cmd)
+        last, F_prev = n - 1, None
+        for k, F in enumerate(forces):
+            if F is not F_prev:  # 1. jets, in the jet frame
+                for (clear, add), F_j in zip(jets, F):
+                    clear()
+                    add(F_j, z, True, True)
+                F_prev = F
+            if limited is not None:  # 2. joints near a limit, clipped at this step's s
+                d_r, u_r, lo_r, hi_r, r = limited
+                c = _limit_velocity(u_r, get_positions()[d_r], lo_r, hi_r, dt)
+                cmd[d_r] = c
+                set_commands(cmd)
+                self._count_joint_clips(c - u_r, r)
+            step(k == last)  # 3.
+            v = get_velocities()
+            # v·v < D² implies every |v_i| < D and finite (squares are >= 0, rounding is
+            # monotone); only otherwise the exact test
+            if not (v.dot(v) < lim2) and _diverged(v):
+                if k != last:  # what world.step() would have cleared
+                    skel.clearInternalForces()
+                    skel.clearExternalForces()
+                    skel.resetCommands()
+                self.steps += k + 1
+                return k
+        self.steps += n
+        return n
+
+    def _run_torque(self, forces: list | np.ndarray, u2: np.ndarray) -> int:
+        """Steps 1-3 with eq. (9) torques (see :meth:`_run_ideal`); ``world.step()`` every step."""
+        step, get_velocities, jets, z = self.world.step, self.skel.getVelocities, self._jet_calls, self._zero3
+        lim2 = DIVERGED_VELOCITY * DIVERGED_VELOCITY
+        for k, F in enumerate(forces):
+            for (_, add), F_j in zip(jets, F):
+                add(F_j, z, True, True)
+            self._apply_torques(u2)
+            step()
+            v = get_velocities()
+            if not (v.dot(v) < lim2) and _diverged(v):
+                self.steps += k + 1
+                return k
+        self.steps += len(forces)
+        return len(forces)
+
+    def _count_joint_clips(self, d: np.ndarray, idx=slice(None)) -> None:
+        """Joint clip counters for one step: d = clipped − u2 [rad/s] of the joints ``idx``."""
+        if d.any():
+            self.joint_clip_count[idx] += d != 0
+            self.joint_clip_max[idx] = np.maximum(self.joint_clip_max[idx], np.abs(d))
 
     def _joint_limited(self, u2: np.ndarray) -> np.ndarray:
-        """u2 reduced so that one step of it keeps every joint within its limits."""
-        s = self.skel.getPositions()[self.dof]
-        dt = self.config.dt
-        return np.clip(u2, np.minimum(0.0, (self.s_lower - s) / dt), np.maximum(0.0, (self.s_upper - s) / dt))
-
-    def _apply_velocities(self, u2: np.ndarray) -> None:
-        self._cmd[self.dof] = self._joint_limited(u2)
-        self.skel.setCommands(self._cmd)
+        """u2 reduced so that one step of it keeps every joint within its limits (counted)."""
+        ds_star = _limit_velocity(u2, self.skel.getPositions()[self.dof], self.s_lower, self.s_upper, self.config.dt)
+        self._count_joint_clips(ds_star - u2)
+        return ds_star
 
     def _apply_torques(self, u2: np.ndarray) -> None:
         """Eq. (9) with DART's own M, b = C ν + G and jet generalized forces f (DART coordinates;
@@ -410,6 +575,45 @@ class JetPlant:
         self.T = T.copy()
         err = A @ T - w
         return Trim(T=T, residual=float(np.linalg.norm(err)), wrench_error=err)
+
+
+class _ThrustBlock:
+    """The thrusts of one ``advance`` call of n steps (see JetPlant._plan_thrusts).
+
+    T0 (m,) [N] at the start; seq (n+1, m) [N]: T_k before step k+1, or None when T stays T0;
+    forces: per step the (m, 3) jet forces [N] in the jet frames (a list of one shared array when
+    T stays T0, else an (n, m, 3) array); clip [N]: clipped − unclipped of each step's update,
+    (n, m), or (m,) when the same at every step, or None when no update changed a thrust.
+    """
+
+    __slots__ = ("T0", "seq", "forces", "clip")
+
+    def __init__(self, T0: np.ndarray, seq: np.ndarray | None, forces: list | np.ndarray, clip: np.ndarray | None):
+        self.T0, self.seq, self.forces, self.clip = T0, seq, forces, clip
+
+    def commit(self, plant: JetPlant, k: int) -> None:
+        """Set the plant's T and thrust clip counters to those after the first k updates."""
+        plant.T[:] = self.T0 if self.seq is None else self.seq[k]
+        if self.clip is None or k == 0:
+            return
+        if self.seq is None:
+            plant.thrust_clip_count += k * (self.clip != 0)
+            plant.thrust_clip_max = np.maximum(plant.thrust_clip_max, np.abs(self.clip))
+        else:
+            d = self.clip[:k]
+            plant.thrust_clip_count += np.count_nonzero(d, axis=0)
+            plant.thrust_clip_max = np.maximum(plant.thrust_clip_max, np.abs(d).max(axis=0))
+
+
+def _limit_velocity(u: np.ndarray, s: np.ndarray, lo: np.ndarray, hi: np.ndarray, dt: float) -> np.ndarray:
+    """Joint velocities u [rad/s] clipped so that one step of dt [s] from s [rad] stays within
+    [lo, hi]; a joint already beyond a limit may only move back."""
+    return _clip(u, np.minimum(0.0, (lo - s) / dt), np.maximum(0.0, (hi - s) / dt))
+
+
+def _diverged(v: np.ndarray) -> bool:
+    """DART's generalized velocities v are non-finite or some |v_i| >= DIVERGED_VELOCITY."""
+    return not (np.all(np.isfinite(v)) and np.abs(v).max() < DIVERGED_VELOCITY)
 
 
 def bounded_least_squares(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
