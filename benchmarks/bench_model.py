@@ -6,6 +6,8 @@ What is measured (microseconds per call, every call timed on its own with time.p
   Lambda, G_I_Ilock, ...), conversions included;
 * the derived ``Kinematics`` properties ``J_w_s`` (a 3x3 solve), ``Jbar_w_s`` and ``G_B_Ilock``,
   each on its own, on already evaluated states;
+* ``RobotModel.G_B_J_h_w_s(s)``: J̄_ω^s(s) alone (one ccrba), what the posture feed-forward
+  evaluates three times per step while s_r moves (it used to call the full ``evaluate``);
 * for reference, the raw pinocchio calls ``ccrba(model, data, q, v)``,
   ``computeJointJacobians(model, data, q)`` and ``crba(model, data, q)``.
 
@@ -140,6 +142,8 @@ def main(argv: list[str] | None = None) -> int:
         ("J_w_s", "k.J_w_s", lambda k: k.J_w_s, kins),
         ("Jbar_w_s", "k.Jbar_w_s", lambda k: k.Jbar_w_s, kins),
         ("G_B_Ilock", "k.G_B_Ilock", lambda k: k.G_B_Ilock, kins),
+        ("G_B_J_h_w_s", "model.G_B_J_h_w_s(s) (J_h-only, posture feed-forward)",
+         lambda st: model.G_B_J_h_w_s(st[2]), states),
         ("pin.ccrba", "pin.ccrba(model, data, q, v)", lambda a: pin.ccrba(M, D, a[0], a[1]), qv),
         ("pin.computeJointJacobians", "pin.computeJointJacobians(model, data, q)",
          lambda a: pin.computeJointJacobians(M, D, a[0]), qv),

@@ -27,12 +27,15 @@ Attitude angles (roll, pitch, yaw) are ZYX: I_R_B = Rz(yaw) Ry(pitch) Rx(roll).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
 def skew(x: np.ndarray) -> np.ndarray:
     """S(x): the 3x3 matrix with S(x) y = x × y (paper, Notation 3)."""
-    return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
+    x0, x1, x2 = x.tolist() if isinstance(x, np.ndarray) else x
+    return np.array([0.0, -x2, x1, x2, 0.0, -x0, -x1, x0, 0.0]).reshape(3, 3)
 
 
 def vee(S: np.ndarray) -> np.ndarray:
@@ -74,24 +77,43 @@ def quat_xyzw_to_R(q: np.ndarray) -> np.ndarray:
 
 
 def R_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (x, y, z, w), w >= 0, of a rotation matrix (Shepperd's method)."""
-    t = np.trace(R)
+    """Unit quaternion (x, y, z, w), w >= 0, of a rotation matrix (Shepperd's method).
+
+    Scalar arithmetic on Python floats (the same IEEE operations as the array form: trace
+    (R11 + R22) + R33, correctly rounded square roots); the branch is that of the largest
+    diagonal element (the first one on ties, a NaN counting as the largest, as numpy.argmax)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R, dtype=float).tolist()
+    t = r00 + r11 + r22
     if t > 0:
-        s = 2.0 * np.sqrt(1.0 + t)
-        q = np.array([(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s])
+        s = 2.0 * math.sqrt(1.0 + t)
+        q = [(r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s, 0.25 * s]
     else:
-        i = int(np.argmax(np.diag(R)))
+        M = ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22))
+        d = (r00, r11, r22)
+        i = 0
+        for c in (1, 2):
+            if d[i] != d[i]:
+                break
+            if d[c] > d[i] or d[c] != d[c]:
+                i = c
         j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
-        q = np.empty(4)
+        s = 2.0 * _sqrt(1.0 + M[i][i] - M[j][j] - M[k][k])
+        q = [0.0] * 4
         q[i] = 0.25 * s
-        q[j] = (R[j, i] + R[i, j]) / s
-        q[k] = (R[k, i] + R[i, k]) / s
-        q[3] = (R[k, j] - R[j, k]) / s
-    return q if q[3] >= 0 else -q
+        q[j] = (M[j][i] + M[i][j]) / s
+        q[k] = (M[k][i] + M[i][k]) / s
+        q[3] = (M[k][j] - M[j][k]) / s
+    return np.array(q) if q[3] >= 0 else -np.array(q)
+
+
+def _sqrt(x: float) -> float:
+    """√x like numpy (NaN for x < 0, no exception)."""
+    return math.sqrt(x) if x >= 0.0 else math.nan
 
 
 def rotation_error_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
-    """Geodesic angle [rad] between two rotations: |log(R_aᵀ R_b)|."""
-    c = 0.5 * (np.trace(R_a.T @ R_b) - 1.0)
-    return float(np.arccos(np.clip(c, -1.0, 1.0)))
+    """Geodesic angle [rad] between two rotations: |log(R_aᵀ R_b)| (the trace summed as numpy.trace
+    does, (m11 + m22) + m33; the cosine clipped to [−1, 1])."""
+    (m00, _, _), (_, m11, _), (_, _, m22) = (R_a.T @ R_b).tolist()
+    c = 0.5 * (m00 + m11 + m22 - 1.0)
+    return float(np.arccos(min(max(c, -1.0), 1.0)))

@@ -22,9 +22,21 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .frames import R_to_quat_xyzw, skew
+from .frames import R_to_quat_xyzw
 
 GRAVITY = 9.81  # [m/s²], along -I_z
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_ZERO3, _EYE3 = np.zeros(3), np.eye(3)
+_ZERO3.flags.writeable = _EYE3.flags.writeable = False
+
+
+# column permutations of a row-wise cross product a × b = a[_C1] b[_C2] − a[_C2] b[_C1]
+# (numpy.cross's products and differences, without its axis handling)
+_C1, _C2 = np.array([1, 2, 0]), np.array([2, 0, 1])
+# S(x) (frames.skew) of every row (0, x) of an (m, 4) array: its entries, row-major, as signed picks
+_SKEW_INDEX = np.array([0, 3, 2, 3, 0, 1, 2, 1, 0])
+_SKEW_SIGN = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0]).reshape(3, 3)
 
 
 @dataclass(frozen=True)
@@ -119,7 +131,7 @@ class Kinematics:
     @property
     def G_B_Ilock(self) -> np.ndarray:
         """^{G[B]}I = I_R_Bᵀ ^{G[I]}I I_R_B (3, 3) [kg m²], eq. (14)."""
-        return self.I_R_B.T @ self.G_I_Ilock @ self.I_R_B
+        return self.I_R_B.T.dot(self.G_I_Ilock).dot(self.I_R_B)
 
 
 class RobotModel:
@@ -154,6 +166,13 @@ class RobotModel:
                 raise ValueError(f"{urdf}: jet '{jet.name}' link '{jet.link}' is not a frame of the model")
             self._jet_fids.append(self.model.getFrameId(jet.link))
         self.m = len(self.jets)
+        self._jet_axes = [np.array(jet.axis, dtype=float) for jet in self.jets]
+        # pinocchio q / v indices of the CONTROLLED joints, and the columns of a pinocchio-velocity
+        # Jacobian in mixed-ν order (base columns first, then the joints in the CONTROLLED order)
+        self._q_joint = 7 + self._pin_idx
+        self._v_joint = 6 + self._pin_idx
+        self._mixed_cols = np.concatenate([np.arange(6), 6 + self._pin_idx])
+        self._jet_twice = np.tile(np.arange(self.m), 2)
 
     # --- conversions at the boundary -----------------------------------------------------
     def q_pin(self, I_p_B: np.ndarray, I_R_B: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -161,70 +180,96 @@ class RobotModel:
         q = np.empty(self.model.nq)
         q[:3] = I_p_B
         q[3:7] = R_to_quat_xyzw(I_R_B)
-        q[7:][self._pin_idx] = s
+        q[self._q_joint] = s
         return q
 
     def v_pin(self, I_R_B: np.ndarray, nu: np.ndarray) -> np.ndarray:
         """pinocchio LOCAL velocity [Rᵀ I_v_B, Rᵀ I_omega_B, ds_pin] from mixed ν."""
         v = np.empty(self.model.nv)
-        v[:3] = I_R_B.T @ nu[:3]
-        v[3:6] = I_R_B.T @ nu[3:6]
-        v[6:][self._pin_idx] = nu[6:]
+        RT = I_R_B.T
+        v[:3] = RT.dot(nu[:3])
+        v[3:6] = RT.dot(nu[3:6])
+        v[self._v_joint] = nu[6:]
         return v
 
     def _to_mixed_columns(self, J_pin: np.ndarray, I_R_B: np.ndarray) -> np.ndarray:
         """Columns of a pinocchio-velocity Jacobian re-expressed for mixed ν (J ν = J_pin v_pin)."""
-        J = np.empty_like(J_pin)
-        J[:, :3] = J_pin[:, :3] @ I_R_B.T
-        J[:, 3:6] = J_pin[:, 3:6] @ I_R_B.T
-        J[:, 6:] = J_pin[:, 6:][:, self._pin_idx]
+        J = J_pin.take(self._mixed_cols, axis=1)  # joint columns in the CONTROLLED order
+        RT = I_R_B.T
+        J[:, :3] = J_pin[:, :3] @ RT  # (strided blocks: matmul, see controller.laws on products)
+        J[:, 3:6] = J_pin[:, 3:6] @ RT
         return J
 
     # --- all quantities at one state ---------------------------------------------------------
     def evaluate(self, I_p_B, I_R_B, s, nu=None, T=None) -> Kinematics:
-        """All model quantities at (q, ν, T); ν defaults to zero, T to zero (then Λ = 0)."""
-        model, data = self.model, self.data
+        """All model quantities at (q, ν, T); ν defaults to zero, T to zero (then Λ = 0).
+
+        One pinocchio pass (joint Jacobians with the forward kinematics, frame placements, ccrba,
+        the CoM Jacobian); the centroidal momentum matrix, the jet Jacobians and the CoM Jacobian
+        are re-expressed for mixed ν in one block, the skew matrices of (2)/(4) built for all jets
+        at once."""
+        model, data, m, nv = self.model, self.data, self.m, self.model.nv
         I_R_B = np.asarray(I_R_B, dtype=float)
-        nu = np.zeros(6 + self.n) if nu is None else np.asarray(nu, dtype=float)
-        T = np.zeros(self.m) if T is None else np.asarray(T, dtype=float)
+        if not (I_R_B.flags.c_contiguous or I_R_B.flags.f_contiguous):
+            I_R_B = np.ascontiguousarray(I_R_B)  # one block: ndarray.dot below equals matmul on it
+        nu = np.zeros(nv) if nu is None else np.asarray(nu, dtype=float)
+        T = np.zeros(m) if T is None else np.asarray(T, dtype=float)
         q = self.q_pin(I_p_B, I_R_B, s)
         v = self.v_pin(I_R_B, nu)
         pin.computeJointJacobians(model, data, q)  # also forward kinematics
         pin.updateFramePlacements(model, data)
-        Ag = pin.ccrba(model, data, q, v)  # fills data.hg, data.com[0], data.Ig
-        J_G = pin.jacobianCenterOfMass(model, data, q, False)
+        # rows of one block: the centroidal momentum matrix (ccrba, which also fills data.hg,
+        # data.com[0], data.Ig), the m jet frames' Jacobians (LOCAL_WORLD_ALIGNED), the CoM Jacobian
+        J_pin = np.empty((6 * m + 9, nv))
+        J_pin[:6] = pin.ccrba(model, data, q, v)
+        J_pin[6 * m + 6:] = pin.jacobianCenterOfMass(model, data, q, False)
         I_p_G = data.com[0].copy()
-        J_h = self._to_mixed_columns(Ag, I_R_B)
-        h = J_h @ nu
         G_I_Ilock = data.Ig.inertia.copy()
-        m = self.m
         I_p = np.empty((m, 3))
         I_l = np.empty((m, 3))
-        J_r = np.empty((6 * m, 6 + self.n))
-        J_G_mixed = self._to_mixed_columns(J_G, I_R_B)
-        for k, (fid, jet) in enumerate(zip(self._jet_fids, self.jets)):
+        for k, fid in enumerate(self._jet_fids):
             oMf = data.oMf[fid]
             I_p[k] = oMf.translation
-            I_l[k] = oMf.rotation @ jet.axis
-            Jk = self._to_mixed_columns(
-                pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED), I_R_B)
-            J_r[6 * k:6 * k + 3] = Jk[:3] - J_G_mixed
-            J_r[6 * k + 3:6 * k + 6] = Jk[3:]
+            I_l[k] = oMf.rotation.dot(self._jet_axes[k])
+            J_pin[6 * k + 6:6 * k + 12] = pin.getFrameJacobian(model, data, fid, _LWA)
+        J_mixed = self._to_mixed_columns(J_pin, I_R_B)
+        J_h = J_mixed[:6]
+        h = J_h.dot(nu)
+        # J_r ν = (ṙ_k, ω_k): linear rows relative to the CoM (ṙ_k = İp_k − İp_G)
+        J_r = J_mixed[6:6 * m + 6]
+        J_r.reshape(m, 2, 3, nv)[:, 0] -= J_mixed[6 * m + 6:]
         r = I_p - I_p_G
-        # (2) A = [S̄(r_1) l_1, ..., S̄(r_m) l_m], S̄(r) = [1_3; S(r)]
-        A = np.vstack([I_l.T, np.cross(r, I_l).T])
+        # (2) A = [S̄(r_1) l_1, ..., S̄(r_m) l_m], S̄(r) = [1_3; S(r)]; A is column-major like numpy's
+        # stack of its columns would be (the BLAS calls on it take the same path)
+        A_T = np.empty((m, 6))
+        A_T[:, :3] = I_l
+        A_T[:, 3:] = r.take(_C1, axis=1) * I_l.take(_C2, axis=1) - r.take(_C2, axis=1) * I_l.take(_C1, axis=1)
         # (4) Λ = −[S̃_1, ..., S̃_m] J_r,  S̃_k = T_k [[0, S(l_k)], [S(l_k), S(r_k) S(l_k)]]
+        x = np.zeros((2 * m, 4))  # rows (0, l_k), then (0, r_k)
+        x[:m, 1:] = I_l
+        x[m:, 1:] = r
+        S = x.take(_SKEW_INDEX, axis=1).reshape(2 * m, 3, 3) * _SKEW_SIGN  # S(l_k), then S(r_k)
+        TS = T.take(self._jet_twice)[:, None, None] * S  # T_k S(l_k), then T_k S(r_k)
         S_tilde = np.zeros((6, 6 * m))
-        for k in range(m):
-            Sl = skew(I_l[k])
-            S_tilde[:3, 6 * k + 3:6 * k + 6] = T[k] * Sl
-            S_tilde[3:, 6 * k:6 * k + 3] = T[k] * Sl
-            S_tilde[3:, 6 * k + 3:6 * k + 6] = T[k] * skew(r[k]) @ Sl
-        Lambda = -S_tilde @ J_r
+        blocks = S_tilde.reshape(2, 3, m, 2, 3)  # [row block, row, jet, column block, column]
+        TSl = TS[:m].transpose(1, 0, 2)
+        blocks[0, :, :, 1] = TSl
+        blocks[1, :, :, 0] = TSl
+        blocks[1, :, :, 1] = np.matmul(TS[m:], S[:m]).transpose(1, 0, 2)
+        Lambda = (-S_tilde).dot(J_r)
         return Kinematics(
             I_R_B=I_R_B, I_p_G=I_p_G, I_v_G=h[:3] / self.mass, G_I_h=h, J_h=J_h, G_I_Ilock=G_I_Ilock,
-            I_p_jets=I_p, I_l_jets=I_l, r_jets=r, A=A, J_r=J_r, Lambda=Lambda,
+            I_p_jets=I_p, I_l_jets=I_l, r_jets=r, A=A_T.T, J_r=J_r, Lambda=Lambda,
         )
+
+    def G_B_J_h_w_s(self, s: np.ndarray) -> np.ndarray:
+        """J̄_ω^s(s) = ^{G[B]}J_h^{s,ω} (3, n): the angular rows, joint columns of the centroidal
+        momentum matrix in base axes — a function of the posture s only. Equal, bit for bit, to
+        ``evaluate(0, 1_3, s).J_h[3:, 6:]`` at a fraction of its cost (one ccrba)."""
+        q = self.q_pin(_ZERO3, _EYE3, s)
+        Ag = pin.ccrba(self.model, self.data, q, np.zeros(self.model.nv))
+        # the block of J_h's rows [3:], columns [6:], laid out as in J_h (the same BLAS operand)
+        return Ag[3:].take(self._mixed_cols, axis=1)[:, 6:]
 
     def gravity_wrench(self) -> np.ndarray:
         """mass g e3 (6,) [N; N m]: the weight the thrusts must balance, eq. (2)."""

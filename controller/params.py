@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .paper import CONTROL_PERIOD, U1_MAX, U2_MAX
+
 CONTROLLER_KINDS = ("task-based", "momentum-based")
 C1_INERTIA = ("I0", "paper")  # which inertia multiplies c1 in (18a)
 MAPPING = ("exact", "paper")  # ^{G[B]}ḧ* -> ^{G[I]}ḧ* (Remark after eq. 20)
@@ -30,6 +32,22 @@ QP_FORM = ("u2", "u3")  # variables of the task-based QP (7): (u1, u2) + 3 equal
 _POSTURAL_REF = 0.1 * np.array([10, 10, 10] + [5, 5, 5, 10, 1] * 2 + [10] * 12, dtype=float)
 POSTURAL_SCALE = 20.0
 _POSTURAL = POSTURAL_SCALE * _POSTURAL_REF
+
+
+#: Our defaults that differ from the paper as printed, each with the printed setting (field values):
+#: the options of :data:`PAPER_AS_PRINTED` and of the ablation (each alone switched to the print).
+#: qp_form is not among them: its "u3" setting is the printed form, proven to give the same
+#: minimiser (tests/controller/test_laws.py), so it changes round-off only.
+PRINTED_OPTIONS: dict[str, dict] = {
+    "mapping": {"mapping": "paper"},
+    "c1_inertia": {"c1_inertia": "paper"},
+    "eq16_omega": {"eq16_omega": "measured"},
+    "posture_momentum_ff": {"posture_momentum_ff": False},
+    "I0_refreeze": {"I0_refreeze": False},
+    "postural_weights": {"K_P_postural": _POSTURAL_REF.tolist(), "lambda_p": 1.0, "lambda_s": 50.0},
+}
+#: every option as printed (Sec. III; postural gain and weights of the reference implementation)
+PAPER_AS_PRINTED: dict = {k: v for opt in PRINTED_OPTIONS.values() for k, v in opt.items()}
 
 
 def _spd(name: str, M: np.ndarray, size: int) -> np.ndarray:
@@ -80,6 +98,12 @@ class ControllerParams:
     pinv_damping:  damping ε of (J̄_ω^s)† = J̄ᵀ(J̄J̄ᵀ + ε² 1_3)⁻¹ [kg m²/...]; 0 = exact pseudo-inverse.
     joint_limit_margin: joints are kept this far inside their limits by the u2 bounds [rad].
     qp_eps:        OSQP absolute and relative tolerance.  qp_max_iter: OSQP iteration cap.
+    posture_momentum_ff: task-based: the joints carry the angular momentum of a scheduled s_r(t)
+                   ((15'), (16'), ours); False = the paper's (15), (16).
+    I0_refreeze:   task-based: I_0 := ^{G[B]}I while ω_d = ω̇_d = ω̈_d = 0 (ours); False = I_0 frozen at t = 0.
+    momentum_angular_ff: momentum-based: desired angular momentum h_d,ω = R_d I_0 ω_d with its analytic
+                   derivatives (a rigid body of inertia I_0 following R_d(t); ours); False (default):
+                   h_d,ω = 0 as Sec. II D assumes a constant R_d.
     qp_form:       task-based QP variables. ``u3`` as printed: (u1, u3) with u2 = u2_bias + N u3
                    (the 25x25 N makes the constraint matrix dense). ``u2`` (default): the same QP
                    over (u1, u2) with (16) as three equality rows J̄_ω^s (u2 − u2_bias) = 0, whose
@@ -88,7 +112,7 @@ class ControllerParams:
     """
 
     kind: str = "task-based"
-    period: float = 0.01
+    period: float = CONTROL_PERIOD
     K_P_lin: float = 5.0
     c2: float = 50.0
     K_D: np.ndarray | None = None
@@ -99,8 +123,8 @@ class ControllerParams:
     lambda_m: float = 50.0
     lambda_s: float = 5.0
     W: np.ndarray = field(default_factory=lambda: 0.01 * np.eye(4))
-    u1_max: float = 100.0
-    u2_max: float = math.radians(45.0)
+    u1_max: float = U1_MAX
+    u2_max: float = U2_MAX
     c0: float = 50.0
     c1: float = 50.0
     c1_inertia: str = "I0"
@@ -113,6 +137,7 @@ class ControllerParams:
     qp_max_iter: int = 10000
     posture_momentum_ff: bool = True
     I0_refreeze: bool = True
+    momentum_angular_ff: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in CONTROLLER_KINDS:
@@ -121,7 +146,7 @@ class ControllerParams:
             raise ValueError(f"ControllerParams: field 'c1_inertia' = {self.c1_inertia!r}; expected one of {C1_INERTIA}")
         if self.mapping not in MAPPING:
             raise ValueError(f"ControllerParams: field 'mapping' = {self.mapping!r}; expected one of {MAPPING}")
-        for name in ("posture_momentum_ff", "I0_refreeze"):
+        for name in ("posture_momentum_ff", "I0_refreeze", "momentum_angular_ff"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"ControllerParams: field '{name}' = {getattr(self, name)!r}; expected True or False")
         if self.qp_form not in QP_FORM:

@@ -27,7 +27,7 @@ class PostureSchedule:
         """s_r [rad] at the reference pitch [rad]."""
         if abs(self.pitch0) < 1e-9:
             return self.s_start
-        w = float(np.clip(pitch / self.pitch0, 0.0, 1.0))  # 1 at the start pitch, 0 at level
+        w = min(max(float(pitch / self.pitch0), 0.0), 1.0)  # 1 at the start pitch, 0 at level (NaN stays NaN)
         return w * self.s_start + (1.0 - w) * self.s_home
 
     def jets(self, pitch_d) -> tuple:

@@ -69,6 +69,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .frames import R_to_rpy, rpy_to_R
+from .paper import (CHIRP_AMPLITUDE, CHIRP_F0, CHIRP_K, FLIGHT_PITCH, FLIGHT_SPEED, MANOEUVRE_DURATION,  # noqa: F401
+                    TASK1_AMPLITUDE, TASK1_FREQUENCY, TASK1_YAW_RATE, TASK2_YAW_CHANGE, TASK2_YAW_DELAY, TASK3_TURN)
 
 # ---------------------------------------------------------------------------------------------
 # Attitude convention
@@ -97,6 +99,36 @@ def R_to_attitude(I_R_B: np.ndarray) -> np.ndarray:
 _BINOM = ((1,), (1, 1), (1, 2, 1), (1, 3, 3, 1))
 ORDER = 3  # highest derivative carried by the position and angle jets
 
+# Speed: a reference is sampled once or twice per control step, so the jet arithmetic below is
+# unrolled by order (no generators) and skips the float conversion of values that are Python
+# floats already. Every value is the same IEEE operation, in the same order, as the generic
+# rule it unrolls: the Leibniz rule (fg)^(k) = Σ_j C(k, j) f^(j) g^(k−j) summed from 0 left to
+# right (each term (C(k, j)·f^(j))·g^(k−j)) and Faà di Bruno's formula in _compose.
+
+
+def _new_jet(d: tuple) -> Jet:
+    """A Jet holding the tuple ``d`` of Python floats as it is."""
+    j = object.__new__(Jet)
+    j.d = d
+    return j
+
+
+def _leibniz(a: tuple, b: tuple) -> tuple:
+    """(fg)^(k) = Σ_j C(k, j) f^(j) g^(k−j), k < min(len a, len b), summed as ``sum`` does (from 0)."""
+    n = min(len(a), len(b))
+    a0, b0 = a[0], b[0]
+    if n == 1:
+        return (0.0 + a0 * b0,)
+    a1, b1 = a[1], b[1]
+    if n == 2:
+        return (0.0 + a0 * b0, 0.0 + a0 * b1 + a1 * b0)
+    a2, b2 = a[2], b[2]
+    if n == 3:
+        return (0.0 + a0 * b0, 0.0 + a0 * b1 + a1 * b0, 0.0 + a0 * b2 + 2 * a1 * b1 + a2 * b0)
+    a3, b3 = a[3], b[3]
+    return (0.0 + a0 * b0, 0.0 + a0 * b1 + a1 * b0, 0.0 + a0 * b2 + 2 * a1 * b1 + a2 * b0,
+            0.0 + a0 * b3 + 3 * a1 * b2 + 3 * a2 * b1 + a3 * b0)
+
 
 class Jet:
     """Value and time derivatives d = (f, f', ..., f^(n)), n <= 3, with exact arithmetic.
@@ -116,34 +148,38 @@ class Jet:
 
     @staticmethod
     def const(c: float, order: int = ORDER) -> Jet:
-        return Jet((c,) + (0.0,) * order)
+        return _new_jet((float(c),) + (0.0,) * order)
 
     @staticmethod
     def time(t: float, order: int = ORDER) -> Jet:
-        return Jet(((t, 1.0) + (0.0,) * order)[: order + 1])
+        return _new_jet(((float(t), 1.0) + (0.0,) * order)[: order + 1])
 
     def deriv(self) -> Jet:
         """Jet of f' (one order less)."""
-        return Jet(self.d[1:])
+        return _new_jet(self.d[1:])
 
     @staticmethod
     def integral(value: float, dj: Jet) -> Jet:
         """Jet of F with F = value and F' given by the jet dj (order raised by one, max 3)."""
-        return Jet((value,) + dj.d[:ORDER])
+        return _new_jet((float(value),) + dj.d[:ORDER])
 
     def _n(self, o: Jet) -> int:
         return min(len(self.d), len(o.d))
 
     def __add__(self, o):
+        """f + g (truncated to the lower order) or f + c for a number c."""
+        a = self.d
         if isinstance(o, Jet):
-            n = self._n(o)
-            return Jet(a + b for a, b in zip(self.d[:n], o.d[:n]))
-        return Jet((self.d[0] + o,) + self.d[1:])
+            b = o.d
+            if len(a) == 4 and len(b) == 4:
+                return _new_jet((a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]))
+            return _new_jet(tuple(x + y for x, y in zip(a, b)))
+        return _new_jet((float(a[0] + o),) + a[1:])
 
     __radd__ = __add__
 
     def __neg__(self):
-        return Jet(-a for a in self.d)
+        return _new_jet(tuple([-a for a in self.d]))
 
     def __sub__(self, o):
         return self + (-o)
@@ -152,28 +188,31 @@ class Jet:
         return (-self) + o
 
     def __mul__(self, o):
+        """f g (Leibniz rule, truncated to the lower order) or c f for a number c."""
         if isinstance(o, Jet):
-            n = self._n(o)
-            a, b = self.d, o.d
-            return Jet(sum(c * a[j] * b[k - j] for j, c in enumerate(_BINOM[k])) for k in range(n))
-        return Jet(o * a for a in self.d)
+            return _new_jet(_leibniz(self.d, o.d))
+        return _new_jet(tuple([float(o * a) for a in self.d]))
 
     __rmul__ = __mul__
 
     def __truediv__(self, c: float):
-        return Jet(a / c for a in self.d)
+        return _new_jet(tuple([float(a / c) for a in self.d]))
 
     def _compose(self, g) -> Jet:
         """Jet of g(f) from g0..g3 = g, g', g'', g''' at f (Faà di Bruno up to order 3)."""
-        u = self.d
-        h = [g[0]]
-        if len(u) > 1:
-            h.append(g[1] * u[1])
-        if len(u) > 2:
-            h.append(g[2] * u[1] ** 2 + g[1] * u[2])
-        if len(u) > 3:
-            h.append(g[3] * u[1] ** 3 + 3.0 * g[2] * u[1] * u[2] + g[1] * u[3])
-        return Jet(h)
+        return _new_jet(_faa_di_bruno(self.d, g))
+
+
+def _faa_di_bruno(u: tuple, g) -> tuple:
+    """(g∘f)^(k), k < len(u), from u = (f, f', f'', f''') and g0..g3 = g, g', g'', g''' at f."""
+    h = [g[0]]
+    if len(u) > 1:
+        h.append(g[1] * u[1])
+    if len(u) > 2:
+        h.append(g[2] * u[1] ** 2 + g[1] * u[2])
+    if len(u) > 3:
+        h.append(g[3] * u[1] ** 3 + 3.0 * g[2] * u[1] * u[2] + g[1] * u[3])
+    return tuple(h)
 
 
 def jsin(u: Jet) -> Jet:
@@ -187,10 +226,19 @@ def jcos(u: Jet) -> Jet:
 
 
 def body_rate_jets(r: Jet, p: Jet, y: Jet) -> list[Jet]:
-    """Jets (order = angle order − 1) of the ZYX body angular velocity ω with R(rpy)ᵀṘ = S(ω)."""
-    dr, dp, dy = r.deriv(), p.deriv(), y.deriv()
-    sr, cr, sp, cp = jsin(r), jcos(r), jsin(p), jcos(p)
-    return [dr - dy * sp, dp * cr + dy * cp * sr, -(dp * sr) + dy * cp * cr]
+    """Jets (order = angle order − 1) of the ZYX body angular velocity ω with R(rpy)ᵀṘ = S(ω):
+    [ṙ − ẏ sin p, ṗ cos r + ẏ cos p sin r, −(ṗ sin r) + ẏ cos p cos r], in jet arithmetic on the
+    value tuples (the same operations as with Jet objects; a − b as a + (−b), as Jet does)."""
+    dr, dp, dy = r.d[1:], p.d[1:], y.d[1:]
+    s, c = math.sin(r.d[0]), math.cos(r.d[0])
+    sr, cr = _faa_di_bruno(r.d, (s, c, -s, -c)), _faa_di_bruno(r.d, (c, -s, -c, s))
+    s, c = math.sin(p.d[0]), math.cos(p.d[0])
+    sp, cp = _faa_di_bruno(p.d, (s, c, -s, -c)), _faa_di_bruno(p.d, (c, -s, -c, s))
+    dy_cp = _leibniz(dy, cp)
+    w0 = [a + -b for a, b in zip(dr, _leibniz(dy, sp))]
+    w1 = [a + b for a, b in zip(_leibniz(dp, cr), _leibniz(dy_cp, sr))]
+    w2 = [-a + b for a, b in zip(_leibniz(dp, sr), _leibniz(dy_cp, cr))]
+    return [_new_jet(tuple(w0)), _new_jet(tuple(w1)), _new_jet(tuple(w2))]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -202,12 +250,24 @@ _SMOOTH = np.array([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])  # s(τ), coe
 _SMOOTH_INT = _P.polyint(_SMOOTH)  # S(τ) = ∫_0^τ s = 7τ⁵ − 14τ⁶ + 10τ⁷ − 2.5τ⁸, S(1) = 1/2
 _SMOOTH_D = [_SMOOTH] + [_P.polyder(_SMOOTH, k) for k in range(1, ORDER + 1)]
 _SMOOTH_INT_D = [_SMOOTH_INT] + [_P.polyder(_SMOOTH_INT, k) for k in range(1, ORDER + 1)]
+# the same coefficients as Python floats, for the scalar Horner evaluation of _polyval
+_SMOOTH_D_F = tuple(tuple(float(x) for x in c) for c in _SMOOTH_D)
+_SMOOTH_INT_D_F = tuple(tuple(float(x) for x in c) for c in _SMOOTH_INT_D)
+
+
+def _polyval(x: float, c: tuple) -> float:
+    """Σ_k c_k x^k for a scalar x: numpy.polynomial.polynomial.polyval's Horner scheme, operation
+    for operation (the same result, without its array set-up)."""
+    c0 = c[-1] + x * 0
+    for ci in c[-2::-1]:
+        c0 = ci + c0 * x
+    return c0
 
 
 def smoothstep(tau: float) -> float:
     """s(τ) = 35τ⁴ − 84τ⁵ + 70τ⁶ − 20τ⁷ on [0, 1], 0 before, 1 after."""
     tau = min(max(tau, 0.0), 1.0)
-    return float(_P.polyval(tau, _SMOOTH))
+    return float(_polyval(tau, _SMOOTH_D_F[0]))
 
 
 def smoothstep_jet(t: float, t0: float, T: float) -> Jet:
@@ -217,7 +277,7 @@ def smoothstep_jet(t: float, t0: float, T: float) -> Jet:
         return Jet.const(0.0)
     if tau >= 1.0:
         return Jet.const(1.0)
-    return Jet(_P.polyval(tau, c) / T**k for k, c in enumerate(_SMOOTH_D))
+    return _new_jet(tuple([float(_polyval(tau, c) / T**k) for k, c in enumerate(_SMOOTH_D_F)]))
 
 
 def smoothstep_integral_jet(t: float, t0: float, T: float) -> Jet:
@@ -227,7 +287,7 @@ def smoothstep_integral_jet(t: float, t0: float, T: float) -> Jet:
         return Jet.const(0.0)
     if tau >= 1.0:
         return Jet((t - t0 - 0.5 * T, 1.0, 0.0, 0.0))
-    return Jet(_P.polyval(tau, c) * T ** (1 - k) for k, c in enumerate(_SMOOTH_INT_D))
+    return _new_jet(tuple([float(_polyval(tau, c) * T ** (1 - k)) for k, c in enumerate(_SMOOTH_INT_D_F)]))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -260,17 +320,17 @@ class RefSample:
 
 def _sample_from_jets(t: float, p: list[Jet], a: list[Jet]) -> RefSample:
     w = body_rate_jets(*a)
+    # one read-only block, rows: I_p_G, I_v_G, I_a_G, I_j_G, rpy, ω_d, ω̇_d, ω̈_d
+    rows = list(zip(*[j.d for j in p]))
+    rows.append(tuple(j.d[0] for j in a))
+    rows += zip(*[j.d for j in w])
+    R_d = attitude_to_R(rows[4])
+    R_d.flags.writeable = False
+    rows = np.array(rows)
+    rows.flags.writeable = False
     return RefSample(
-        t=t,
-        I_p_G=_ro([j.d[0] for j in p]),
-        I_v_G=_ro([j.d[1] for j in p]),
-        I_a_G=_ro([j.d[2] for j in p]),
-        I_j_G=_ro([j.d[3] for j in p]),
-        rpy=_ro([j.d[0] for j in a]),
-        I_R_d=_ro(attitude_to_R([j.d[0] for j in a])),
-        d_omega_d=_ro([j.d[0] for j in w]),
-        d_omega_d_dot=_ro([j.d[1] for j in w]),
-        d_omega_d_ddot=_ro([j.d[2] for j in w]),
+        t=t, I_p_G=rows[0], I_v_G=rows[1], I_a_G=rows[2], I_j_G=rows[3], rpy=rows[4],
+        I_R_d=R_d, d_omega_d=rows[5], d_omega_d_dot=rows[6], d_omega_d_ddot=rows[7],
     )
 
 
@@ -294,12 +354,17 @@ class Reference(ABC):
         self.rpy0 = _vec3(rpy0, "rpy0")  # scenario attitude at t = 0 [rad]
         self.I_p_G0.flags.writeable = False
         self.rpy0.flags.writeable = False
+        # the same values as Python floats, for the jet arithmetic (a numpy scalar meeting a Jet
+        # takes numpy's slow deferral path before Jet's reflected operator)
+        self._p0, self._rpy0 = tuple(self.I_p_G0.tolist()), tuple(self.rpy0.tolist())
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(I_p_G0={self.I_p_G0.tolist()}, rpy0={self.rpy0.tolist()})"
 
     def sample(self, t: float) -> RefSample:
-        """Desired state at time t [s] >= 0 (continues smoothly beyond ``duration``)."""
+        """Desired state at time t [s] >= 0 (continues smoothly beyond ``duration``). The sample is
+        immutable (read-only arrays) and kept for the last CACHE_SIZE instants: sampling the same t
+        again returns the same object."""
         try:
             t = float(t)
         except (TypeError, ValueError):
@@ -308,8 +373,10 @@ class Reference(ABC):
             raise ValueError(f"{self.name}: time t must be finite, got {t!r}")
         if t < 0.0:
             raise ValueError(f"{self.name}: time t must be >= 0 s, got {t!r} s")
-        p, a = self._jets(t)
-        return _sample_from_jets(t, p, a)
+        entry = self._cached(t)
+        if entry[1] is None:
+            entry[1] = _sample_from_jets(t, *entry[0])
+        return entry[1]
 
     def attitude_derivatives(self, t: float) -> np.ndarray:
         """(3, 4): the scenario angles (roll, pitch, yaw) [rad] at time t [s] >= 0 (rows) and their
@@ -317,14 +384,32 @@ class Reference(ABC):
         t = float(t)
         if not math.isfinite(t) or t < 0.0:
             raise ValueError(f"{self.name}: time t must be finite and >= 0 s, got {t!r}")
-        return np.array([j.d for j in self._jets(t)[1]])
+        return np.array([j.d for j in self._cached(t)[0][1]])
+
+    #: how many instants a reference remembers (a pure function of t: a loop samples the same t
+    #: several times per control step — sample, attitude_derivatives, a master's own copy)
+    CACHE_SIZE = 4
+
+    def _cached(self, t: float) -> list:
+        """[the jets of t, the RefSample of t or None], computed once per t (last CACHE_SIZE kept)."""
+        cache = self.__dict__.get("_cache")
+        if cache is None:
+            cache = self.__dict__["_cache"] = {}
+        if t == 0.0 and math.copysign(1.0, t) < 0.0:
+            return [self._jets(t), None]  # -0.0 would hit 0.0's entry
+        entry = cache.get(t)
+        if entry is None:
+            if len(cache) >= self.CACHE_SIZE:
+                del cache[next(iter(cache))]
+            entry = cache[t] = [self._jets(t), None]
+        return entry
 
     @abstractmethod
     def _jets(self, t: float) -> tuple[list[Jet], list[Jet]]:
         """Jets (order 3) of the 3 CoM coordinates and of the 3 scenario angles at time t."""
 
     def _const_p(self) -> list[Jet]:
-        return [Jet.const(c) for c in self.I_p_G0]
+        return [Jet.const(c) for c in self._p0]
 
 
 # --- hover -----------------------------------------------------------------------------------
@@ -336,14 +421,11 @@ class HoverReference(Reference):
     name, duration = "hover", 10.0
 
     def _jets(self, t):
-        return self._const_p(), [Jet.const(c) for c in self.rpy0]
+        return self._const_p(), [Jet.const(c) for c in self._rpy0]
 
 
 # --- task 1 (Sec. IV C) ----------------------------------------------------------------------
 
-TASK1_YAW_RATE = 1.0  # [rad/s] spinning speed (Sec. IV C)
-TASK1_AMPLITUDE = math.radians(15.0)  # [rad] roll and pitch amplitude (Sec. IV C)
-TASK1_FREQUENCY = 0.25  # [Hz] (Sec. IV C)
 TASK1_PITCH_PHASE = 0.0  # [rad] our choice: pitch in phase with roll (paper does not say)
 RAMP_DURATION = 2.0  # [s] smoothstep start-up ramp of task1 and chirp (our choice)
 
@@ -363,7 +445,7 @@ class Task1Reference(Reference):
         sig = smoothstep_jet(t, 0.0, RAMP_DURATION)
         ph = 2.0 * math.pi * TASK1_FREQUENCY * Jet.time(t)
         amp = TASK1_AMPLITUDE * sig
-        r0, p0, y0 = self.rpy0
+        r0, p0, y0 = self._rpy0
         roll = r0 + amp * jsin(ph)
         pitch = p0 + amp * jsin(ph + TASK1_PITCH_PHASE)
         yaw = y0 + TASK1_YAW_RATE * smoothstep_integral_jet(t, 0.0, RAMP_DURATION)
@@ -372,13 +454,7 @@ class Task1Reference(Reference):
 
 # --- tasks 2-3 (Sec. IV D) -------------------------------------------------------------------
 
-FLIGHT_SPEED = 30.0 / 3.6  # [m/s] 30 km/h (Sec. IV D)
-FLIGHT_PITCH = math.radians(-60.0)  # [rad] pitch while flying (Sec. IV D); head first, see top
 MANOEUVRE_START = 2.0  # [s] start of the stop (task2) / the turn (task3)
-MANOEUVRE_DURATION = 5.0  # [s] "in 5 s" (Sec. IV D)
-TASK2_YAW_DELAY = 2.0  # [s] after the stop ends, "after two seconds"
-TASK2_YAW_CHANGE = math.radians(90.0)  # [rad]
-TASK3_TURN = math.radians(90.0)  # [rad] from +x to +y
 
 
 class Task2Reference(Reference):
@@ -394,9 +470,9 @@ class Task2Reference(Reference):
     def _jets(self, t):
         t0, T = MANOEUVRE_START, MANOEUVRE_DURATION
         dist = FLIGHT_SPEED * (Jet.time(t) - smoothstep_integral_jet(t, t0, T))  # along-track [m]
-        r0, p0, y0 = self.rpy0
+        r0, p0, y0 = self._rpy0
         u = (math.cos(y0), math.sin(y0), 0.0)
-        p = [c + ui * dist for c, ui in zip(self.I_p_G0, u)]
+        p = [c + ui * dist for c, ui in zip(self._p0, u)]
         pitch = p0 - p0 * smoothstep_jet(t, t0, T)
         yaw = y0 + TASK2_YAW_CHANGE * smoothstep_jet(t, t0 + T + TASK2_YAW_DELAY, T)
         return p, [Jet.const(r0), pitch, yaw]
@@ -428,10 +504,10 @@ class Task3Reference(Reference):
 
     def _jets(self, t):
         t0, T = MANOEUVRE_START, MANOEUVRE_DURATION
-        r0, p0, y0 = self.rpy0
+        r0, p0, y0 = self._rpy0
         psi = y0 + TASK3_TURN * smoothstep_jet(t, t0, T)
         vx, vy = FLIGHT_SPEED * jcos(psi), FLIGHT_SPEED * jsin(psi)
-        x0, y0_, z0 = self.I_p_G0
+        x0, y0_, z0 = self._p0
         before = FLIGHT_SPEED * min(t, t0) * np.array([math.cos(y0), math.sin(y0)])
         if t <= t0:
             xy = before
@@ -447,9 +523,6 @@ class Task3Reference(Reference):
 
 # --- chirp (Sec. IV B) -----------------------------------------------------------------------
 
-CHIRP_AMPLITUDE = math.radians(7.5)  # [rad] A_m (Sec. IV B)
-CHIRP_F0 = 0.2  # [Hz] f0 (Sec. IV B)
-CHIRP_K = 0.0175  # [1/s²] k (Sec. IV B)
 
 
 def chirp_frequency(t):
@@ -470,7 +543,7 @@ class ChirpReference(Reference):
         tt = Jet.time(t)
         ph = 2.0 * math.pi * (CHIRP_F0 * tt + 0.5 * CHIRP_K * tt * tt)
         sig = CHIRP_AMPLITUDE * smoothstep_jet(t, 0.0, RAMP_DURATION) * jsin(ph)
-        return self._const_p(), [a0 + sig for a0 in self.rpy0]
+        return self._const_p(), [a0 + sig for a0 in self._rpy0]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -9,7 +9,7 @@ Parameters (``fixed`` where a change would alter the problem's structure or the 
 ``tunable`` otherwise; a tunable change takes effect at the next fmi2DoStep):
   kind, reference, ref_I_p_G0_{x,y,z}, ref_default_rpy0, ref_rpy0_{roll,pitch,yaw},
   orientation_input, posture_schedule, period, c1_inertia, mapping, qp_form, posture_momentum_ff,
-  I0_refreeze, eq16_omega (fixed);
+  I0_refreeze, momentum_angular_ff, eq16_omega (fixed);
   K_P_lin, c2, K_D_auto, K_D_{ij}, K_O_{ij}, K_P_postural_<joint>, s_r_<joint>, lambda_p,
   lambda_m, lambda_s, W_{ij}, u1_max, u2_max, c0, c1, pinv_damping, joint_limit_margin, qp_eps,
   qp_max_iter (tunable). Every field of :class:`controller.params.ControllerParams` has one.
@@ -90,6 +90,8 @@ def matrix_labels(n: int) -> tuple[str, ...]:
 
 _123456, _123 = ("1", "2", "3", "4", "5", "6"), ("1", "2", "3")
 _I0_LABELS = ("xx", "xy", "xz", "yx", "yy", "yz", "zx", "zy", "zz")
+#: DIAGNOSTICS labels standing for the model's jet names or joint names (see diagnostic_labels)
+JETS, JOINTS = ("<jets>",), ("<joints>",)
 #: The step's diagnostics as outputs: (controller.laws.Diagnostics field, FMU variable prefix, labels,
 #: type, unit, description, start). Every field but qp_status_text is here (a test checks it).
 DIAGNOSTICS = (
@@ -130,17 +132,55 @@ DIAGNOSTICS = (
      "frame G[B] (NaN for momentum-based)", 0.0),
     ("G_B_I0", "G_B_I0", _I0_LABELS, REAL, "kg.m2", "locked inertia I_0 of this step, element {label} (row-major) "
      "[kg.m2], frame G[B] (eq. 15; re-frozen while the desired attitude is at rest if I0_refreeze)", 0.0),
+    ("G_B_I", "G_B_I", _I0_LABELS, REAL, "kg.m2", "locked inertia ^{G[B]}I(s) of this step, element {label} "
+     "(row-major) [kg.m2], frame G[B]", 0.0),
     ("inertia_drift", "inertia_drift", (), REAL, "kg.m2", "|^{G[B]}I - ^{G[B]}I_0|_F, locked-inertia drift [kg.m2]",
      0.0),
     ("Vm", "Vm", (), REAL, None, "momentum-based Lyapunov function V_m [consistent units]", 0.0),
     ("com_error", "I_p_G_error", XYZ, REAL, "m", "CoM error I_p_G - I_p_G^d, {label} component [m], inertial frame I",
      0.0),
+    ("u1_qp", "qp_u1", JETS, REAL, "N/s", "the QP's thrust-rate solution for jet {label} before the final clip to "
+     "the bounds [N/s] (NaN when the QP failed and the safe input was applied)", 0.0),
+    ("u2_qp", "qp_u2", JOINTS, REAL, "rad/s", "the QP's velocity solution for joint {label} before the final clip to "
+     "the bounds [rad/s] (NaN when the QP failed)", 0.0),
+    ("u1_qp_tol", "qp_u1_tol", JETS, REAL, "N/s", "how far OSQP's termination criterion lets the QP's thrust-rate "
+     "solution for jet {label} lie outside its bound [N/s] (NaN when the QP failed)", 0.0),
+    ("u2_qp_tol", "qp_u2_tol", JOINTS, REAL, "rad/s", "how far OSQP's termination criterion lets the QP's velocity "
+     "solution for joint {label} lie outside its bound [rad/s] (NaN when the QP failed)", 0.0),
+    ("residual_w_held", "eq20_residual_w_held", (), REAL, "N.m/s", "angular error of (19d) of the previous step's "
+     "command against this step's target: what the held command leaves at the end of its hold [N.m/s] "
+     "(task-based; NaN at the first step and for momentum-based)", 0.0),
+    ("hddot_star", "G_B_hddot_star", XYZ, REAL, "N.m/s", "Lemma 1's command (18a) ^{G[B]}h_w'' , {label} component "
+     "[N.m/s], frame G[B] (NaN for momentum-based)", 0.0),
+    ("V_plus", "V_plus", (), REAL, None, "V of (21) just after the step's joint-velocity change (base rate from (14) "
+     "with the applied u2) [consistent units] (NaN for momentum-based)", 0.0),
+    ("V3_plus", "V3_plus", (), REAL, None, "V3 of (21) just after the step's joint-velocity change [consistent "
+     "units] (NaN for momentum-based)", 0.0),
+    ("Vdot_closed_plus", "Vdot_closed_plus", (), REAL, None, "V-dot (23) just after the step's joint-velocity change "
+     "[consistent units, V per s] (NaN for momentum-based)", 0.0),
+    ("eq15_residual_plus", "eq15_residual_plus", (), REAL, "kg.m2/s", "residual of (15) just after the step's "
+     "joint-velocity change [kg.m2/s] (NaN for momentum-based)", 0.0),
+    ("residual_w", "eq20_residual_w", (), REAL, "N.m/s", "angular rows of the residual of (20) (task-based: the "
+     "error of (19d) in ^{G[I]}h_w'' [N.m/s]) or of (5) (momentum-based) at the applied input", 0.0),
 )
+
+
+def diagnostic_labels(labels, joint_names, jet_names) -> tuple[str, ...]:
+    """The labels of a DIAGNOSTICS entry: its own, or the jet or joint names for JETS, JOINTS."""
+    if labels == JETS:
+        return tuple(jet_names)
+    if labels == JOINTS:
+        return tuple(joint_names)
+    return tuple(labels)
 
 
 #: (field, prefix, scalar cast or None for an array): how a step writes DIAGNOSTICS
 _DIAGNOSTICS_WRITE = tuple((f, p, None if labels else {REAL: float, INTEGER: int, BOOLEAN: bool}[t])
                            for f, p, labels, t, *_ in DIAGNOSTICS)
+_DIAGNOSTICS_ARRAYS = tuple(f for f, _, cast in _DIAGNOSTICS_WRITE if cast is None)
+_DIAGNOSTICS_SCALARS = tuple(w for w in _DIAGNOSTICS_WRITE if w[2] is not None)
+#: the reference outputs, in the order _write_reference fills them
+_REFERENCE_OUTPUTS = ("ref_I_p_G", "ref_I_v_G", "ref_I_q_d", "ref_d_omega_d", "ref_I_R_d", "ref_rpy")
 
 
 def controller_groups(joint_names, jet_names, home) -> list:
@@ -185,6 +225,9 @@ def controller_groups(joint_names, jet_names, home) -> list:
           "a scheduled s_r(t) moves, (15')/(16'); false: the paper as printed", start=d.posture_momentum_ff),
         p("I0_refreeze", (), BOOLEAN, FIXED, "true: ^{G[B]}I_0 re-frozen to ^{G[B]}I while the desired attitude is at "
           "rest (task-based); false: frozen at the first step, as in (15)", start=d.I0_refreeze),
+        p("momentum_angular_ff", (), BOOLEAN, FIXED, "momentum-based: true: desired angular momentum R_d I_0 omega_d "
+          "with its derivatives (a rigid body following R_d(t)); false: zero, as Sec. II D assumes a constant R_d",
+          start=d.momentum_angular_ff),
         p("eq16_omega", (), STRING, FIXED, "angular velocity in (16): 'momentum' (I_0^-1 ^{G[B]}h_w) or 'measured'",
           start=d.eq16_omega, choices=_params.EQ16_OMEGA),
         # --- parameters: gains, weights, bounds (tunable) ----------------------------------
@@ -236,7 +279,8 @@ def controller_groups(joint_names, jet_names, home) -> list:
         o("u1", K, REAL, "u1 = dT*/dt, thrust-rate command of jet {label} [N/s]", "N/s"),
         o("u2", J, REAL, "u2 = ds*/dt, velocity command of joint {label} [rad/s]", "rad/s"),
         # --- outputs: diagnostics of the step (one group per Diagnostics field, see DIAGNOSTICS)
-        *[o(prefix, labels, t, desc, unit, start=start) for _, prefix, labels, t, unit, desc, start in DIAGNOSTICS],
+        *[o(prefix, diagnostic_labels(labels, J, K), t, desc, unit, start=start)
+          for _, prefix, labels, t, unit, desc, start in DIAGNOSTICS],
         # --- outputs: the reference used in the step (calculated from the reference parameters)
         o("ref_I_p_G", XYZ, REAL, "reference CoM position I_p_G^d, {label} component [m], inertial frame I", "m",
           initial=CALCULATED, depends=ref_params),
@@ -264,7 +308,8 @@ def parameter_values(params, model) -> dict[str, object]:
               "c1_inertia": params.c1_inertia, "mapping": params.mapping, "eq16_omega": params.eq16_omega,
               "pinv_damping": float(params.pinv_damping), "joint_limit_margin": float(params.joint_limit_margin),
               "qp_eps": float(params.qp_eps), "qp_max_iter": int(params.qp_max_iter), "qp_form": params.qp_form,
-              "posture_momentum_ff": bool(params.posture_momentum_ff), "I0_refreeze": bool(params.I0_refreeze)}
+              "posture_momentum_ff": bool(params.posture_momentum_ff), "I0_refreeze": bool(params.I0_refreeze),
+              "momentum_angular_ff": bool(params.momentum_angular_ff)}
     for prefix, M, n in (("K_D", params.K_D, 6), ("K_O", params.K_O, 6), ("W", params.W, 4)):
         values.update(zip((f"{prefix}_{lab}" for lab in matrix_labels(n)), map(float, np.asarray(M).ravel())))
     s_r = model.home if params.s_r is None else params.s_r
@@ -331,6 +376,7 @@ class JetcubController(Fmi2Slave):
         self.default_experiment = DefaultExperiment(start_time=0.0, step_size=_params.ControllerParams().period)
         self.ctrl = self.state = self.reference = None
         self._qp_history, self._pending_qp = [], None  # the last QPs solved (see _record_qp)
+        self._output_plan = None  # positions of a step's array outputs in the output buffer (first step)
         self.applied: dict | None = None
         self._preview_reference()
 
@@ -354,7 +400,7 @@ class JetcubController(Fmi2Slave):
             c1=v["c1"], c1_inertia=v["c1_inertia"], mapping=v["mapping"], eq16_omega=v["eq16_omega"],
             pinv_damping=v["pinv_damping"], joint_limit_margin=v["joint_limit_margin"], qp_eps=v["qp_eps"],
             qp_max_iter=int(v["qp_max_iter"]), qp_form=v["qp_form"], posture_momentum_ff=bool(v["posture_momentum_ff"]),
-            I0_refreeze=bool(v["I0_refreeze"]))
+            I0_refreeze=bool(v["I0_refreeze"]), momentum_angular_ff=bool(v["momentum_angular_ff"]))
 
     def _make_reference(self, snap: dict):
         rpy0 = None if snap["ref_default_rpy0"] else np.array(snap["ref_rpy0"])
@@ -441,17 +487,24 @@ class JetcubController(Fmi2Slave):
                              sample.d_omega_d, sample.d_omega_d_dot, sample.d_omega_d_ddot,
                              *((None,) if s_r is None else s_r))
         u1, u2, state, d = self.ctrl.step(self.state, meas, ref)
+        # the outputs: u1, u2, the array diagnostics and the reference in one write of the output buffer
+        arrays = [u1, u2]
+        arrays += [getattr(d, field).ravel() for field in _DIAGNOSTICS_ARRAYS]
+        arrays += [sample.I_p_G, sample.I_v_G, _frames.R_to_quat_xyzw(sample.I_R_d), sample.d_omega_d,
+                   sample.I_R_d.ravel(), sample.rpy]
+        out = np.concatenate(arrays)
+        if self._output_plan is None:
+            self._output_plan = self.output_positions(("u1", "u2", *(p for f, p, c in _DIAGNOSTICS_WRITE if c is None),
+                                                       *_REFERENCE_OUTPUTS))
+        if out.size != self._output_plan.size:
+            raise SlaveError(f"the step's outputs have {out.size} values; expected {self._output_plan.size}")
         # commit (nothing above changed the instance but the solver's history, see _record_qp)
         self.state = state
         self._commit_qp()
+        self.write_outputs(self._output_plan, out)
         x = self.values
-        x["u1"][:], x["u2"][:] = u1, u2
-        for field, prefix, cast in _DIAGNOSTICS_WRITE:
-            if cast is None:
-                x[prefix][:] = np.ravel(getattr(d, field))
-            else:
-                x[prefix] = cast(getattr(d, field))
-        self._write_reference(sample)
+        for field, prefix, cast in _DIAGNOSTICS_SCALARS:
+            x[prefix] = cast(getattr(d, field))
 
     # --- the QP solver's history ----------------------------------------------------------------
     # ControllerState (integrals, ^{G[B]}I_0, warm start) does not determine a step completely:

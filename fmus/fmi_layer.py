@@ -61,7 +61,8 @@ UNITS: dict[str, dict[str, int]] = {
     "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1},
     "N": {"kg": 1, "m": 1, "s": -2}, "N/s": {"kg": 1, "m": 1, "s": -3}, "s": {"s": 1},
     "1/s": {"s": -1}, "1/s2": {"s": -2}, "kg.m2": {"kg": 1, "m": 2}, "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
-    "N.m": {"kg": 1, "m": 2, "s": -2}, "s2/N2": {"kg": -2, "m": -2, "s": 6}, "1": {},
+    "N.m": {"kg": 1, "m": 2, "s": -2}, "N.m/s": {"kg": 1, "m": 2, "s": -3}, "s2/N2": {"kg": -2, "m": -2, "s": 6},
+    "1": {},
 }
 
 _TYPES = {REAL: Real, INTEGER: Integer, BOOLEAN: Boolean, STRING: String}
@@ -153,6 +154,11 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
         self._inputs, self._input_index, self._set_cache = np.zeros(0), {}, {}
         self._input_vrs: set[int] = set()  # Real array inputs (the fast path of fmi2SetReal)
         self._input_groups: list[Group] = []
+        # Real outputs (the fast path of fmi2GetReal): array groups are views of one buffer, scalar
+        # groups stay Python floats in ``values``; a plan per requested list of value references
+        self._outputs, self._output_index, self._get_cache = np.zeros(0), {}, {}
+        self._output_groups: list[Group] = []
+        self._output_views: list[tuple[str, np.ndarray]] = []
         self.phase = INSTANTIATED
         self.t0 = 0.0
         self.n = 0  # quanta stepped since t0
@@ -200,6 +206,8 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
                 self._input_vrs.add(var.value_reference)
         if group.causality == INPUT and group.type == REAL:
             self._input_groups.append(group)
+        if group.causality == OUTPUT and group.type == REAL:
+            self._output_groups.append(group)
 
     def _getter(self, group: Group, i: int):
         values, prefix, cast = self.values, group.prefix, _PY[group.type]
@@ -237,7 +245,19 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
             if self.phase == INITIALIZATION and self._preview_due:
                 self._preview_due = False
                 self.preview()
-            try:  # fast path: every reference is a variable of this type
+            if kind == REAL and self._output_index:  # fast path: Real outputs (packed)
+                key = tuple(vrs)
+                plan = self._get_cache.get(key)
+                if plan is None:
+                    plan = self._get_cache[key] = self._get_plan(vrs)
+                if plan:
+                    index, scalars = plan
+                    out = self._outputs.take(index).tolist()
+                    values = self.values
+                    for i, prefix in scalars:
+                        out[i] = float(values[prefix])
+                    return out
+            try:  # every reference is a variable of this type
                 return [g() for g in map(self._getters[kind].__getitem__, vrs)]
             except KeyError:
                 pass  # an unknown reference or another type: the checked path below reports it
@@ -251,6 +271,31 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
         except Exception as exc:  # noqa: BLE001 - never let an exception reach pythonfmu
             self._guard(f"fmi2Get{kind}", exc)
             return [_PY[kind]() for _ in vrs]
+
+    def _get_plan(self, vrs):
+        """(buffer positions, [(list position, prefix) of scalar outputs]) for a list of Real output
+        value references, or False if one of them is not a Real output."""
+        index, scalars = [], []
+        for i, vr in enumerate(vrs):
+            pos = self._output_index.get(vr)
+            if pos is None:
+                group_i = self._var_group.get(vr)
+                if group_i is None or group_i[0].causality != OUTPUT or group_i[0].type != REAL:
+                    return False
+                scalars.append((i, group_i[0].prefix))
+                pos = 0
+            index.append(pos)
+        return np.array(index, dtype=np.intp), tuple(scalars)
+
+    def output_positions(self, prefixes) -> np.ndarray:
+        """Positions in the output buffer of the Real array output groups ``prefixes``, concatenated
+        in that order: ``write_outputs(positions, values)`` sets them all at once (after
+        fmi2ExitInitializationMode; each group stays the array ``values[prefix]``)."""
+        return np.array([self._output_index[self._vr_of[name]] for p in prefixes for name in self.groups[p].names],
+                        dtype=np.intp)
+
+    def write_outputs(self, positions: np.ndarray, values: np.ndarray) -> None:
+        self._outputs[positions] = values
 
     def _set(self, vrs, values, kind: str) -> None:
         if kind == REAL and self.phase == STEPPING:  # fast path: Real inputs (checked in fmi2DoStep)
@@ -330,7 +375,9 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
     def exit_initialization_mode(self):
         try:
             self._pack_inputs()
+            self._pack_outputs()
             self.initialize()
+            self._keep_outputs_packed()
             self.n, self.dirty, self.failure = 0, False, None
             self.phase = STEPPING
         except Exception as exc:  # noqa: BLE001
@@ -349,6 +396,7 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
                 self.apply_tunables()
                 self.dirty = False
             self.step(n_quanta)
+            self._keep_outputs_packed()
             self.n += n_quanta
             return True
         except Exception as exc:  # noqa: BLE001
@@ -384,6 +432,30 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
                 self._input_index[self._vr_of[name]] = offset + i
             offset += n
         self._inputs, self._set_cache = buf, {}
+
+    def _pack_outputs(self) -> None:
+        """All Real array outputs in one buffer (values[prefix] become views of it): fmi2GetReal
+        answers with one gather; scalar Real outputs are read from ``values``."""
+        groups = [g for g in self._output_groups if g.labels]
+        buf = np.concatenate([self.values[g.prefix] for g in groups]) if groups else np.zeros(0)
+        offset, self._output_index, self._output_views = 0, {}, []
+        for g in groups:
+            n = len(g.labels)
+            self.values[g.prefix] = view = buf[offset:offset + n]
+            self._output_views.append((g.prefix, view))
+            for i, name in enumerate(g.names):
+                self._output_index[self._vr_of[name]] = offset + i
+            offset += n
+        self._outputs, self._get_cache = buf, {}
+
+    def _keep_outputs_packed(self) -> None:
+        """A hook that replaced an output array (instead of writing into it) gets it copied into
+        the buffer, and the view back."""
+        values = self.values
+        for prefix, view in self._output_views:
+            if values[prefix] is not view:
+                view[:] = values[prefix]
+                values[prefix] = view
 
     def check_inputs(self) -> None:
         """Every Real input finite; the message names the input, its value and unit."""
@@ -445,6 +517,8 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
                         raise SlaveError(f"the state has {arr.size} values for '{prefix}'; expected {len(g.labels)}")
             if self._input_groups and self._inputs.size == 0:
                 self._pack_inputs()
+            if self._output_groups and not self._output_views:
+                self._pack_outputs()
             for prefix, v in state["values"].items():
                 g = self.groups[prefix]
                 if g.labels:
@@ -455,6 +529,7 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
             self.dirty, self.failure = bool(state["dirty"]), state["failure"]
             if self.phase == STEPPING:
                 self.load_state(state["slave"])
+            self._keep_outputs_packed()
         except Exception as exc:  # noqa: BLE001
             self._guard("fmi2SetFMUstate", exc)
 

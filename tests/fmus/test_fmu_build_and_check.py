@@ -113,13 +113,19 @@ def test_fmutool_is_available():
 def test_every_diagnostics_field_is_an_fmu_output(descriptions):
     """Guards against drift: a new controller.laws.Diagnostics field must get an FMU output."""
     from controller.laws import Diagnostics
-    from fmus.controller_fmu import DIAGNOSTICS
+    from controller.model import RobotModel
+    from fmus.controller_fmu import DIAGNOSTICS, diagnostic_labels
+    from verification.robot_model import urdf_path
+
+    model = RobotModel(urdf_path())
+    joints, jets = model.joint_names, [j.name for j in model.jets]
 
     covered = {entry[0] for entry in DIAGNOSTICS}
     missing = [f.name for f in fields(Diagnostics) if f.name not in covered | {"qp_status_text"}]
     assert not missing, f"Diagnostics fields without an FMU output: {missing}"
     outputs = {v.name for v in descriptions["controller"].modelVariables if v.causality == "output"}
     for _, prefix, labels, *_ in DIAGNOSTICS:
+        labels = diagnostic_labels(labels, joints, jets)
         assert ({f"{prefix}_{x}" for x in labels} if labels else {prefix}) <= outputs, prefix
 
 
