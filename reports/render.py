@@ -1,6 +1,6 @@
 """Re-render a report from saved results, without simulating (``jetcub report DIR``).
 
-:func:`render_from_dir` reads ``DIR/results.json`` (the bundle, :mod:`reports.schema`), the
+:func:`render_from_dir` reads ``DIR/results.json`` (the bundle, :mod:`reports.verdicts`, :mod:`reports.bundle`), the
 verdicts file it names (default ``DIR/verdicts.json``) and the Trace ``.npz`` files it lists,
 and writes ``DIR/report.html``. Without a results.json, it renders the verdicts with every
 ``DIR/*.npz`` Trace (label = file stem) and no extra figures.
@@ -11,7 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from .html import MAX_POINTS, render_report
-from .schema import ReportBundle, load_bundle, load_verdicts
+from .verdicts import load_verdicts
+from .bundle import ReportBundle, load_bundle
 
 
 def load_results_dir(directory: str | Path, results_name: str = "results.json",
@@ -35,6 +36,6 @@ def render_from_dir(directory: str | Path, *, out_dir: str | Path | None = None,
                     max_points: int = MAX_POINTS) -> Path:
     """Re-render ``report.html`` from the results saved in ``directory`` (into ``out_dir``,
     default the same folder); returns its path. Raises FileNotFoundError for a missing folder
-    or file, :class:`~reports.schema.SchemaError` for malformed content."""
+    or file, :class:`~reports.validation.SchemaError` for malformed content."""
     bundle = load_results_dir(directory)
     return render_report(bundle, Path(out_dir) if out_dir is not None else Path(directory), max_points=max_points)

@@ -71,9 +71,9 @@ def with_lemma1_inputs(trace: Trace, reference) -> Trace:
 def make_verdicts(task1: Trace, hover: Trace) -> dict:
     com_peak = float(np.abs(task1["com_error"]).max())
     sv3 = float(task1["sv_Jw"][:, 2].min())
-    return {
+    doc = {
         "suite_version": "0.1.0-test",
-        "passed": False,
+        "passed": False, "exit_code": 1, "outputs_failed": [],
         "requirements": [
             {"id": "TASK1-COM", "title": "Task 1 CoM error stays below 0.06 m", "source": "Sec. IV C, Fig. 7",
              "threshold": 0.06, "measured": com_peak, "status": "pass" if com_peak < 0.06 else "fail",
@@ -93,6 +93,11 @@ def make_verdicts(task1: Trace, hover: Trace) -> dict:
                        "fmu_sha256": {"controller.fmu": "ab" * 32}, "seed": 1234,
                        "started": "2026-01-01T00:00:00Z", "duration_s": 12.5},
     }
+    for r in doc["requirements"]:
+        r["value"] = r["measured"] if isinstance(r["measured"], float) else None
+    doc["summary"] = {s: sum(r["status"] == s for r in doc["requirements"]) for s in ("pass", "fail", "info", "error",
+                                                                                      "n/a")}
+    return doc
 
 
 STABLE_RANGE = {

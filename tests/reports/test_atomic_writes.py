@@ -19,7 +19,7 @@ from mcap_read import read_mcap
 
 from reports.html import render_report
 from reports.mcap_writer import write_mcap
-from reports.schema import SchemaError
+from reports.validation import SchemaError
 
 REPO = Path(__file__).resolve().parents[2]
 

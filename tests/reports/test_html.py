@@ -12,7 +12,9 @@ import pytest
 from report_inputs import tiled
 
 from reports.html import MAX_POINTS, render_report, thin_indices
-from reports.schema import ReportBundle, SchemaError, load_bundle, validate_verdicts
+from reports.validation import SchemaError
+from reports.verdicts import validate_verdicts
+from reports.bundle import ReportBundle, load_bundle
 from reports.trace import Trace
 
 
@@ -58,7 +60,7 @@ def test_overall_verdict_first_then_requirement_table(report):
     path, page, bundle = report
     body = page[page.index("<body>"):]
     assert body.index('class="verdict fail"') < body.index('<table class="req"') < body.index('id="runs"')
-    assert "FAIL: 1 requirement(s) fail" in body and "2 pass · 1 fail · 1 informational" in body
+    assert "FAIL: 1 requirement(s) fail" in body and "2 pass · 1 fail · 0 error · 1 informational · 0 n/a" in body
     for r in bundle.verdicts.requirements:
         row = re.search(r'<tr id="req-' + re.escape(r.id) + r'".*?</tr>', body, re.S).group(0)
         assert r.source in row and f'badge {r.status}' in row

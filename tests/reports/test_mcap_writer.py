@@ -13,7 +13,7 @@ from report_inputs import make_verdicts
 
 from reports.foxglove_layout import LAYOUT_PATH, build_layout, layout_json
 from reports.mcap_writer import THRUST_ARROW_M_PER_N, layout_path_for, write_mcap
-from reports.schema import SchemaError
+from reports.validation import SchemaError
 from reports.trace import Trace
 
 JSON_TOPICS = {"/state/base", "/state/com", "/state/momentum", "/state/joints", "/state/thrust", "/reference/com",

@@ -8,7 +8,7 @@ import shutil
 import pytest
 
 from reports.render import load_results_dir, render_from_dir
-from reports.schema import SchemaError
+from reports.validation import SchemaError
 
 
 def _copy(src, dst):
@@ -66,6 +66,6 @@ def test_missing_or_bad_inputs_are_clear(results_dir, tmp_path):
     v = json.loads((d3 / "verdicts.json").read_text())
     v["requirements"][0]["status"] = "PASS"
     (d3 / "verdicts.json").write_text(json.dumps(v))
-    with pytest.raises(SchemaError, match=r"status: expected one of 'pass', 'fail', 'info', got str 'PASS'"):
+    with pytest.raises(SchemaError, match=r"status: expected one of 'pass', 'fail', 'info', 'error', 'n/a', got str 'PASS'"):
         render_from_dir(d3)
     assert not (d3 / "report.html").exists()

@@ -9,8 +9,11 @@ import numpy as np
 import pytest
 from report_inputs import EXPLORATION, FMU_VALIDATION, STABLE_RANGE
 
-from reports.schema import (SchemaError, bundle_from_dict, bundle_problems, load_bundle, trace_problems,
-                            validate_verdicts, verdicts_problems, write_results)
+from reports.validation import SchemaError
+
+from reports.verdicts import validate_verdicts, verdicts_problems
+
+from reports.bundle import bundle_from_dict, bundle_problems, load_bundle, trace_problems, write_results
 from reports.trace import Trace
 
 
@@ -59,9 +62,13 @@ def _bad_verdicts(base, edit):
 
 VERDICT_CASES = {
     "status": (lambda v: v["requirements"][0].update(status="maybe"),
-               "verdicts.requirements[0] (TASK1-COM).status: expected one of 'pass', 'fail', 'info', got str 'maybe'"),
+               "verdicts.requirements[0] (TASK1-COM).status: expected one of 'pass', 'fail', 'info', 'error', 'n/a', got "
+               "str 'maybe'"),
     "passed-inconsistent": (lambda v: v.update(passed=True),
-                            "verdicts.passed: is true but requirement(s) STABLE-RANGE have status 'fail'"),
+                            "verdicts.passed: is true but requirement(s) STABLE-RANGE have status 'fail' or 'error'"),
+    "error-without-reason": (lambda v: v["requirements"][2].update(status="error"),
+                             "verdicts.requirements[2] (HOVER-DRIFT).reason: missing (required when status is 'error')"),
+    "exit-code": (lambda v: v.update(exit_code=0), "verdicts.exit_code: expected 1 (from the statuses"),
     "seed-missing": (lambda v: v["provenance"].pop("seed"), "verdicts.provenance.seed: missing"),
     "duration": (lambda v: v["provenance"].update(duration_s=-1.0),
                  "verdicts.provenance.duration_s: expected a number >= 0.0, got float -1.0"),

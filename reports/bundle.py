@@ -1,15 +1,6 @@
-"""What the report is given: the verdicts (issue 5 §5) and the results bundle for the extra figures.
-
-Two JSON files, both validated here with errors that name the field, the value and what was
-expected (all problems at once, not only the first: :class:`SchemaError` lists them):
-
-``verdicts.json`` (written by ``jetcub verify``; :class:`Verdicts`)::
-
-    {"suite_version": str, "passed": bool,
-     "requirements": [{"id": str, "title": str, "source": str, "threshold": JSON, "measured": JSON,
-                       "status": "pass" | "fail" | "info", "evidence": [path, ...]}, ...],
-     "provenance": {"git_commit": str, "packages": {name: version} | [str, ...],
-                    "fmu_sha256": {fmu: hex}, "seed": int | null, "started": str, "duration_s": number}}
+"""The results bundle (``results.json``) the report renders besides the verdicts: its typed records,
+parsing with errors that name the field, the value and what was expected (every problem at once:
+:class:`~reports.validation.SchemaError`), and writing.
 
 ``results.json`` (the bundle; :class:`ReportBundle`), every key but ``schema`` optional::
 
@@ -53,74 +44,10 @@ import numpy as np
 from ._atomic import atomic_write_text
 from .paper import STABLE_RANGES
 from .trace import Trace
+from .validation import SchemaError, _all_set, _Checker, _json_able, _read_json, _show  # noqa: F401
+from .verdicts import Verdicts, _parse_verdicts
 
 SCHEMA_ID = "jetcub-results/1"
-STATUSES = ("pass", "fail", "info")
-
-
-class SchemaError(ValueError):
-    """Invalid report input; ``problems`` lists every violation as 'field: expected X, got Y'."""
-
-    def __init__(self, what: str, problems: list[str]):
-        self.what = what
-        self.problems = list(problems)
-        super().__init__(f"invalid {what} ({len(problems)} problem{'s' * (len(problems) != 1)}):\n  "
-                         + "\n  ".join(problems))
-
-
-# --------------------------------------------------------------------------------------------
-# typed records
-# --------------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Requirement:
-    """One verdict: ``id`` (e.g. ``TASK1-COM``), one-line ``title``, paper ``source``,
-    ``threshold`` and ``measured`` (any JSON value, shown as given), ``status`` pass|fail|info,
-    ``evidence``: paths (relative to the output folder, or absolute) of the files that show it."""
-
-    id: str
-    title: str
-    source: str
-    threshold: Any
-    measured: Any
-    status: str
-    evidence: tuple[str, ...] = ()
-
-
-@dataclass(frozen=True)
-class Provenance:
-    """Where the verdicts come from: git commit, package versions, FMU checksums (sha256 hex),
-    random seed, start time (ISO 8601 text as written) and run duration [s]."""
-
-    git_commit: str
-    packages: Mapping[str, str] | tuple[str, ...]
-    fmu_sha256: Mapping[str, str]
-    seed: int | None
-    started: str
-    duration_s: float
-
-
-@dataclass(frozen=True)
-class Verdicts:
-    """``verdicts.json`` (issue 5 §5). :meth:`to_dict` gives back the JSON form."""
-
-    suite_version: str
-    passed: bool
-    requirements: tuple[Requirement, ...]
-    provenance: Provenance
-
-    def to_dict(self) -> dict:
-        p = self.provenance
-        return {
-            "suite_version": self.suite_version, "passed": self.passed,
-            "requirements": [{"id": r.id, "title": r.title, "source": r.source, "threshold": r.threshold,
-                              "measured": r.measured, "status": r.status, "evidence": list(r.evidence)}
-                             for r in self.requirements],
-            "provenance": {"git_commit": p.git_commit,
-                           "packages": dict(p.packages) if isinstance(p.packages, Mapping) else list(p.packages),
-                           "fmu_sha256": dict(p.fmu_sha256), "seed": p.seed, "started": p.started,
-                           "duration_s": p.duration_s},
-        }
 
 
 @dataclass(frozen=True)
@@ -143,6 +70,8 @@ class Fig2Data:
 
     runs: Mapping[str, tuple[Fig2Run, ...]]
     note: str = ""
+    #: the error of holding R_d(0) while the chirp moves R_d(t): (t [s], rotation-error norm [rad])
+    hold: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -254,254 +183,6 @@ class ReportBundle:
 
 
 # --------------------------------------------------------------------------------------------
-# checking helpers: each appends 'path: expected ..., got ...' to a problem list
-# --------------------------------------------------------------------------------------------
-
-def _show(v: Any) -> str:
-    if isinstance(v, np.ndarray):
-        return f"array of shape {v.shape}"
-    text = repr(v)
-    return f"{type(v).__name__} {text if len(text) <= 60 else text[:57] + '...'}"
-
-
-class _Checker:
-    def __init__(self):
-        self.problems: list[str] = []
-
-    def bad(self, path: str, value: Any, expected: str) -> None:
-        self.problems.append(f"{path}: expected {expected}, got {_show(value)}")
-
-    def obj(self, d: Any, path: str) -> dict | None:
-        if not isinstance(d, Mapping):
-            self.bad(path, d, "an object")
-            return None
-        return dict(d)
-
-    def key(self, d: dict, k: str, path: str, required: bool = True) -> Any:
-        if k not in d:
-            if required:
-                self.problems.append(f"{path}.{k}: missing (required)")
-            return None
-        return d[k]
-
-    def string(self, v: Any, path: str, allow_none: bool = False, nonempty: bool = False) -> str | None:
-        if v is None and allow_none:
-            return None
-        if not isinstance(v, str) or (nonempty and not v.strip()):
-            self.bad(path, v, "a non-empty string" if nonempty else "a string")
-            return None
-        return v
-
-    def number(self, v: Any, path: str, allow_none: bool = False, minimum: float | None = None) -> float | None:
-        if v is None and allow_none:
-            return None
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
-            self.bad(path, v, "a finite number")
-            return None
-        if minimum is not None and v < minimum:
-            self.bad(path, v, f"a number >= {minimum}")
-            return None
-        return float(v)
-
-    def integer(self, v: Any, path: str, allow_none: bool = False, minimum: int | None = None) -> int | None:
-        if v is None and allow_none:
-            return None
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-            self.bad(path, v, "an integer")
-            return None
-        if minimum is not None and v < minimum:
-            self.bad(path, v, f"an integer >= {minimum}")
-            return None
-        return int(v)
-
-    def array(self, v: Any, path: str, ndim: int, kind: str = "float", allow_nan: bool = False) -> np.ndarray | None:
-        """A list (or ndarray) of numbers / booleans of the given dimension."""
-        what = {"float": "numbers", "bool": "booleans"}[kind]
-        expected = (f"a list of {what}" if ndim == 1 else f"a list of equal-length lists of {what}")
-        if kind == "float" and allow_nan:
-            expected += " (null allowed)"
-        if isinstance(v, (str, bytes, Mapping)) or v is None:
-            self.bad(path, v, expected)
-            return None
-        if isinstance(v, np.ndarray) and v.ndim == ndim and (
-                (kind == "bool" and v.dtype == np.bool_)
-                or (kind == "float" and (np.issubdtype(v.dtype, np.floating) or np.issubdtype(v.dtype, np.integer)))):
-            a = v.astype(float) if kind == "float" else v
-            if kind == "float" and not allow_nan and not np.all(np.isfinite(a)):
-                self.bad(path, v, f"{expected}, all finite")
-                return None
-            return a
-        try:
-            if kind == "bool":
-                a = np.asarray(v)
-                if a.dtype != np.bool_:
-                    raise TypeError
-            else:
-                raw = np.asarray(v, dtype=object)
-                if raw.ndim != ndim:
-                    raise TypeError
-                flat = raw.reshape(-1)
-                for x in flat:
-                    if x is None and allow_nan:
-                        continue
-                    if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
-                        raise TypeError
-                a = np.array([np.nan if x is None else float(x) for x in flat], dtype=float).reshape(raw.shape)
-                if not allow_nan and not np.all(np.isfinite(a)):
-                    self.bad(path, v, f"{expected}, all finite")
-                    return None
-        except (TypeError, ValueError):
-            self.bad(path, v, expected)
-            return None
-        if a.ndim != ndim:
-            self.bad(path, v, expected)
-            return None
-        return a
-
-    def increasing(self, a: np.ndarray | None, path: str, minimum_length: int = 1) -> np.ndarray | None:
-        if a is None:
-            return None
-        if a.size < minimum_length or np.any(np.diff(a) <= 0):
-            self.bad(path, a.tolist() if a.size <= 8 else a, f"a strictly increasing list of at least "
-                     f"{minimum_length} number{'s' * (minimum_length != 1)}")
-            return None
-        return a
-
-    def unknown_keys(self, d: dict, allowed: set[str], path: str) -> None:
-        for k in sorted(set(d) - allowed):
-            self.problems.append(f"{path}.{k}: unknown field (expected one of {', '.join(sorted(allowed))})")
-
-
-def _all_set(*values: Any) -> bool:
-    """True when no value is None (identity test: works for arrays too)."""
-    return all(v is not None for v in values)
-
-
-def _json_able(v: Any) -> bool:
-    try:
-        json.dumps(v, allow_nan=False)
-        return True
-    except (TypeError, ValueError):
-        return False
-
-
-# --------------------------------------------------------------------------------------------
-# verdicts
-# --------------------------------------------------------------------------------------------
-
-def _parse_verdicts(d: Any, c: _Checker, path: str = "verdicts") -> Verdicts | None:
-    d = c.obj(d, path)
-    if d is None:
-        return None
-    c.unknown_keys(d, {"suite_version", "passed", "requirements", "provenance"}, path)
-    suite = c.string(c.key(d, "suite_version", path), f"{path}.suite_version", nonempty=True)
-    passed = c.key(d, "passed", path)
-    if passed is not None and not isinstance(passed, bool):
-        c.bad(f"{path}.passed", passed, "true or false")
-        passed = None
-    reqs_raw = c.key(d, "requirements", path)
-    reqs: list[Requirement] = []
-    if reqs_raw is not None and not isinstance(reqs_raw, (list, tuple)):
-        c.bad(f"{path}.requirements", reqs_raw, "a list of requirement objects")
-    elif reqs_raw is not None:
-        seen: set[str] = set()
-        for i, r in enumerate(reqs_raw):
-            rp = f"{path}.requirements[{i}]"
-            r = c.obj(r, rp)
-            if r is None:
-                continue
-            c.unknown_keys(r, {"id", "title", "source", "threshold", "measured", "status", "evidence"}, rp)
-            rid = c.string(c.key(r, "id", rp), f"{rp}.id", nonempty=True)
-            if rid is not None:
-                rp = f"{path}.requirements[{i}] ({rid})"
-                if rid in seen:
-                    c.problems.append(f"{rp}.id: duplicate requirement id {rid!r}")
-                seen.add(rid)
-            title = c.string(c.key(r, "title", rp), f"{rp}.title")
-            source = c.string(c.key(r, "source", rp), f"{rp}.source")
-            thr, meas = c.key(r, "threshold", rp), c.key(r, "measured", rp)
-            for name, v in (("threshold", thr), ("measured", meas)):
-                if not _json_able(v):
-                    c.bad(f"{rp}.{name}", v, "a JSON value (number, string, bool, null, list, object; no NaN)")
-            status = c.key(r, "status", rp)
-            if status is not None and status not in STATUSES:
-                c.bad(f"{rp}.status", status, "one of " + ", ".join(repr(s) for s in STATUSES))
-                status = None
-            ev = c.key(r, "evidence", rp)
-            evidence: tuple[str, ...] = ()
-            if ev is not None:
-                if not isinstance(ev, (list, tuple)) or not all(isinstance(e, str) and e for e in ev):
-                    c.bad(f"{rp}.evidence", ev, "a list of file paths (strings)")
-                else:
-                    evidence = tuple(ev)
-            if _all_set(rid, title, source, status):
-                reqs.append(Requirement(rid, title, source, thr, meas, status, evidence))
-    prov = _parse_provenance(c.key(d, "provenance", path), c, f"{path}.provenance") if "provenance" in d else None
-    if passed is not None and reqs_raw is not None and len(reqs) == len(reqs_raw or []):
-        failed = [r.id for r in reqs if r.status == "fail"]
-        if passed and failed:
-            c.problems.append(f"{path}.passed: is true but requirement(s) {', '.join(failed)} have status 'fail'")
-        if not passed and not failed:
-            c.problems.append(f"{path}.passed: is false but no requirement has status 'fail'")
-    if c.problems or not _all_set(suite, passed, prov):
-        return None
-    return Verdicts(suite, passed, tuple(reqs), prov)
-
-
-def _parse_provenance(d: Any, c: _Checker, path: str) -> Provenance | None:
-    d = c.obj(d, path)
-    if d is None:
-        return None
-    c.unknown_keys(d, {"git_commit", "packages", "fmu_sha256", "seed", "started", "duration_s"}, path)
-    commit = c.string(c.key(d, "git_commit", path), f"{path}.git_commit")
-    pk = c.key(d, "packages", path)
-    packages = None
-    if isinstance(pk, Mapping) and all(isinstance(k, str) and isinstance(v, str) for k, v in pk.items()):
-        packages = dict(pk)
-    elif isinstance(pk, (list, tuple)) and all(isinstance(x, str) for x in pk):
-        packages = tuple(pk)
-    elif pk is not None:
-        c.bad(f"{path}.packages", pk, "an object {name: version string} or a list of strings")
-    fs = c.key(d, "fmu_sha256", path)
-    fmu = None
-    if isinstance(fs, Mapping) and all(isinstance(k, str) and isinstance(v, str) for k, v in fs.items()):
-        fmu = dict(fs)
-    elif fs is not None:
-        c.bad(f"{path}.fmu_sha256", fs, "an object {fmu name: sha256 hex string}")
-    seed = c.integer(c.key(d, "seed", path), f"{path}.seed", allow_none=True) if "seed" in d else None
-    if "seed" not in d:
-        c.problems.append(f"{path}.seed: missing (required; null when no randomness was used)")
-    started = c.string(c.key(d, "started", path), f"{path}.started")
-    dur = c.number(c.key(d, "duration_s", path), f"{path}.duration_s", minimum=0.0)
-    if not _all_set(commit, packages, fmu, started, dur):
-        return None
-    return Provenance(commit, packages, fmu, seed, started, dur)
-
-
-def verdicts_problems(d: Any) -> list[str]:
-    """Every problem of a verdicts dict (empty list: valid)."""
-    c = _Checker()
-    _parse_verdicts(d, c)
-    return c.problems
-
-
-def validate_verdicts(d: Any) -> Verdicts:
-    """The verdicts dict as :class:`Verdicts`; raises :class:`SchemaError` listing every problem."""
-    if isinstance(d, Verdicts):
-        return d
-    c = _Checker()
-    v = _parse_verdicts(d, c)
-    if c.problems or v is None:
-        raise SchemaError("verdicts", c.problems or ["verdicts: could not be read"])
-    return v
-
-
-def load_verdicts(path: str | Path) -> Verdicts:
-    """Read and validate ``verdicts.json``."""
-    return validate_verdicts(_read_json(Path(path), "verdicts"))
-
-
-# --------------------------------------------------------------------------------------------
 # bundle sections
 # --------------------------------------------------------------------------------------------
 
@@ -509,8 +190,18 @@ def _parse_fig2(d: Any, c: _Checker, path: str) -> Fig2Data | None:
     d = c.obj(d, path)
     if d is None:
         return None
-    c.unknown_keys(d, {"runs", "note"}, path)
+    c.unknown_keys(d, {"runs", "note", "hold"}, path)
     note = c.string(d.get("note", ""), f"{path}.note") or ""
+    hold = None
+    if d.get("hold") is not None:
+        h = c.obj(d["hold"], f"{path}.hold")
+        if h is not None:
+            ht = c.array(c.key(h, "t", f"{path}.hold"), f"{path}.hold.t", 1)
+            he = c.array(c.key(h, "error", f"{path}.hold"), f"{path}.hold.error", 1)
+            if ht is not None and he is not None and ht.shape == he.shape:
+                hold = (ht, he)
+            elif ht is not None and he is not None:
+                c.bad(f"{path}.hold.error", he, f"{ht.size} values (one per sample of hold.t)")
     runs_raw = c.obj(c.key(d, "runs", path), f"{path}.runs") if "runs" in d else None
     if runs_raw is None:
         return None
@@ -562,7 +253,7 @@ def _parse_fig2(d: Any, c: _Checker, path: str) -> Fig2Data | None:
             out[str(ctrl)] = tuple(parsed)
     if len(out) != len(runs_raw):
         return None
-    return Fig2Data(out, note)
+    return Fig2Data(out, note, hold)
 
 
 def _parse_range(v: Any, c: _Checker, path: str) -> tuple[float, float] | None:
@@ -779,15 +470,6 @@ def load_bundle(path: str | Path) -> ReportBundle:
     if isinstance(d, dict) and "verdicts" not in d:
         d = {**d, "verdicts": "verdicts.json"}
     return bundle_from_dict(d, base_dir=path.parent)
-
-
-def _read_json(path: Path, what: str) -> Any:
-    if not path.is_file():
-        raise FileNotFoundError(f"{what}: file {str(path)!r} does not exist")
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as e:
-        raise SchemaError(what, [f"{path}: not valid JSON ({e.msg} at line {e.lineno}, column {e.colno})"]) from None
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,0 +1,1 @@
+window.jetcubErrors=[];function jetcubErr(m){window.jetcubErrors.push(String(m));document.documentElement.setAttribute('data-js-errors',String(window.jetcubErrors.length));}window.addEventListener('error',function(e){jetcubErr(e.message||e);});window.addEventListener('unhandledrejection',function(e){jetcubErr(e.reason);});

@@ -1,0 +1,28 @@
+"""The verdicts as a Markdown table (for the README and pull-request comments): one row per
+requirement — ID, statement (source), threshold, measured, verdict — written from verdicts.json
+only."""
+
+from __future__ import annotations
+
+from .verdicts import Verdicts, validate_verdicts
+
+
+def _cell(x) -> str:
+    return str(x).replace("|", "\\|").replace("\n", " ")
+
+
+def verdicts_table(verdicts: Verdicts | dict) -> str:
+    """The Markdown table of ``verdicts`` (a :class:`~reports.verdicts.Verdicts` or its dict)."""
+    v = validate_verdicts(verdicts)
+    lines = ["| ID | requirement (source) | threshold | measured | verdict |", "|---|---|---|---|---|"]
+    for r in v.requirements:
+        status = f"**{r.status}**" if r.status in ("fail", "error") else r.status
+        measured = r.measured if not r.reason or r.reason in str(r.measured) else f"{r.measured} — {r.reason}"
+        lines.append(f"| {r.id} | {_cell(r.title)} ({_cell(r.source)}) | {_cell(r.threshold)} | {_cell(measured)} "
+                     f"| {status} |")
+    p = v.provenance
+    head = (f"`jetcub verify` {'--quick ' if p.extra.get('quick') else ''}at commit {p.git_commit[:12]}, seed "
+            f"{p.seed}, {p.duration_s:.0f} s on {p.extra.get('workers', '?')} worker(s), tasks flown "
+            f"{'through the controller FMU' if p.extra.get('tasks_via_fmu') else 'by the direct call'}; exit code "
+            f"{v.exit_code}.")
+    return head + "\n\n" + "\n".join(lines) + "\n"
