@@ -1,5 +1,7 @@
 # make verify : the main job (creates .venv if missing, installs, runs the full verification:
-#               out/verify/report.html, verdicts.json, *.mcap, junit.xml; exit 1 if a requirement fails)
+#               out/verify/report.html, verdicts.json, *.mcap, junit.xml) and prints one line with
+#               jetcub's exit code: 0 all pass, 1 a requirement failed (both: make succeeds — the
+#               verdicts are in the report), 2 usage, 3 not measured / an output failed (make fails)
 # make test   : the test suite (same environment)
 PYTHON ?= python3
 VENV   := .venv
@@ -18,7 +20,12 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 verify: $(STAMP)
-	$(BIN)/jetcub verify --out $(OUT)/verify --junit $(OUT)/verify/junit.xml
+	@$(BIN)/jetcub verify --out $(OUT)/verify --junit $(OUT)/verify/junit.xml; rc=$$?; \
+	case $$rc in 0) what="every requirement passes";; 1) what="a requirement failed";; \
+	  2) what="usage or configuration error";; 3) what="a requirement could not be measured or an output failed";; \
+	  *) what="interrupted or killed";; esac; \
+	echo "make verify: jetcub verify exited with $$rc ($$what); report: $(OUT)/verify/report.html"; \
+	if [ $$rc -ge 2 ]; then exit $$rc; fi
 
 test: $(STAMP)
 	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest

@@ -1,6 +1,11 @@
 """The ``jetcub`` command line.
 
-Exit codes: 0 success / every check passed, 1 a check failed, 2 usage or configuration error.
+Exit codes: 0 success / every check passed, 1 a check failed, 2 usage or configuration error
+(the message names the field, the value and what was expected), 3 a check could not be measured
+(status ``error``), an output could not be written, or jetcub itself failed: an uncaught
+exception prints one line and leaves its traceback in a log file (``verify.log`` in the output
+directory of ``jetcub verify``, ``jetcub-error.log`` in the output directory of the others, or a
+temporary file when the command has none); 130 interrupted (Ctrl-C).
 
   jetcub model info [--robot FILE.toml] [--json]
   jetcub simulate SCENARIO [--controller task-based|momentum-based|none] [--fmu] [--joint-mode ideal|torque]
@@ -8,7 +13,8 @@ Exit codes: 0 success / every check passed, 1 a check failed, 2 usage or configu
       SCENARIO: hover, task1, task2, task3, chirp. ``--controller none`` (hover only) is the
       open-loop check: trim thrusts, joints held.
   jetcub verify [--quick] [--out DIR] [--jobs N] [--junit FILE] [--seed N]
-  jetcub report DIR            re-render DIR/report.html from saved results (no simulation)
+  jetcub report DIR [--markdown]   re-render DIR/report.html from saved results (no simulation), or
+                               print the verdicts as a Markdown table
   jetcub explore [--examples N] [--out DIR] [--seed N]
   jetcub fmu build [--out DIR] | jetcub fmu check [--out DIR]
 """
@@ -23,14 +29,22 @@ from pathlib import Path
 
 import numpy as np
 
-EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_ERROR, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+STATUS_EXIT = {"pass": EXIT_OK, "fail": EXIT_FAIL, "error": EXIT_ERROR}
+
+
+class UsageError(ValueError):
+    """A bad command line or configuration: exit 2 with the message (never a traceback)."""
 
 
 def _spec(args):
     from .robot_model import RobotSpec, spec_from_toml
 
     robot = getattr(args, "robot", None)
-    return spec_from_toml(robot) if robot else RobotSpec()
+    try:
+        return spec_from_toml(robot) if robot else RobotSpec()
+    except (ValueError, FileNotFoundError, OSError) as exc:
+        raise UsageError(f"--robot {robot}: {exc}") from None
 
 
 def model_info(spec) -> dict:
@@ -130,10 +144,11 @@ def simulate_scenario(spec, scenario: str, controller: str, joint_mode: str, dur
 
     from .closed_loop import run_closed_loop
     from .robot_model import urdf_path
+    from .campaign import START
     from .scenarios import DURATIONS, scenario_figures
 
     duration = DURATIONS[scenario] if duration is None else duration
-    ref = make_reference(scenario, np.array([0.0, 0.0, 5.0]))
+    ref = make_reference(scenario, np.array(START))
     params = ControllerParams(kind=controller)
     if fmu:
         import tempfile
@@ -152,11 +167,13 @@ def simulate_scenario(spec, scenario: str, controller: str, joint_mode: str, dur
                                 record_links=out is not None)
     wall = time.perf_counter() - t0
     figs = scenario_figures(trace)
+    statuses = [f.status for f in figs]
+    status = "error" if "error" in statuses else ("fail" if "fail" in statuses else "pass")
     result = {
         "scenario": scenario, "controller": controller, "joint_mode": joint_mode, "duration_s": duration,
         "simulated_s": float(trace["t"][-1]), "wall_s": wall, "real_time_factor": float(trace["t"][-1]) / wall,
         "diverged": trace.meta.get("diverged"), "figures": [f.as_dict() for f in figs],
-        "passed": all(f.passed for f in figs),
+        "status": status, "passed": status == "pass",
     }
     result["controller_fmu"] = bool(fmu)
     if out is not None:
@@ -177,9 +194,10 @@ def _print_figures(result: dict) -> None:
     for f in result["figures"]:
         scale, unit = (180 / np.pi, "deg") if f["unit"] == "rad" else (1.0, f["unit"])
         first = f"  first violation t = {f['violations'][0][0]:.2f} s" if f["violations"] else ""
-        print(f"  {'PASS' if f['passed'] else 'FAIL'}  {f['id']:<20} {f['measured'] * scale:12.5g} {unit:<6} bound "
-              f"{f['bound'] * scale:.5g}  {f['statement']}{first}")
-    print(f"  -> {'PASS' if result['passed'] else 'FAIL'}")
+        why = f"  ({f['reason']})" if f.get("reason") else ""
+        print(f"  {f['status'].upper():<5} {f['id']:<20} {f['measured'] * scale:12.5g} {unit:<6} bound "
+              f"{f['bound'] * scale:.5g}  {f['statement']}{first}{why}")
+    print(f"  -> {result['status'].upper()}")
 
 
 def _write_json(path: Path, obj: dict) -> None:
@@ -217,6 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("report", help="re-render DIR/report.html from DIR/results.json (no simulation)")
     rep.add_argument("dir", metavar="DIR")
+    rep.add_argument("--markdown", action="store_true", help="print DIR/verdicts.json as a Markdown table instead")
 
     exp = sub.add_parser("explore", help="property-based exploration of Lemma 1 and the rank conditions")
     exp.add_argument("--examples", type=int, default=200, help="hypothesis examples (default 200)")
@@ -233,83 +252,128 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _positive_int(name: str, v: int | None) -> None:
     if v is not None and v < 1:
-        raise ValueError(f"{name} = {v!r}; expected an integer >= 1")
+        raise UsageError(f"{name} = {v!r}; expected an integer >= 1")
+
+
+def _log_path(args) -> Path:
+    """Where an uncaught exception's traceback goes (see the module docstring)."""
+    import os
+    import tempfile
+
+    out = getattr(args, "out", None) or getattr(args, "dir", None)
+    if out:
+        return Path(out) / ("verify.log" if args.command == "verify" else "jetcub-error.log")
+    fd, name = tempfile.mkstemp(prefix="jetcub-error-", suffix=".log")
+    os.close(fd)
+    return Path(name)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        spec = _spec(args)
-        if args.command == "model":
-            info = model_info(spec)
-            if args.json:
-                print(json.dumps(info, indent=2))
-            else:
-                _print_model_info(info)
-            return EXIT_OK
-        if args.command == "simulate":
-            if args.duration is not None and (not np.isfinite(args.duration) or args.duration <= 0):
-                raise ValueError(f"--duration = {args.duration!r}; expected a positive number of seconds")
-            out = Path(args.out) if args.out else None
-            if args.controller == "none":
-                if args.scenario != "hover":
-                    raise ValueError(f"--controller none needs scenario 'hover', got {args.scenario!r}")
-                result = simulate_hover(spec, args.duration or 2.0, args.joint_mode)
-                print(f"hover ({args.joint_mode}): {result['duration_s']:.3f} s simulated, CoM drift "
-                      f"{1e3 * result['com_drift_m']:.4f} mm (bound 1 mm), real-time factor {result['real_time_factor']:.1f}x"
-                      f"  -> {'PASS' if result['passed'] else 'FAIL'}")
-            else:
-                result = simulate_scenario(spec, args.scenario, args.controller, args.joint_mode, args.duration, out,
-                                           fmu=args.fmu)
-                _print_figures(result)
-            if out is not None:
-                _write_json(out / f"{args.scenario}.json", result)
-                print(f"wrote {out / (args.scenario + '.json')}")
-            return EXIT_OK if result["passed"] else EXIT_FAIL
-        if args.command == "verify":
-            from .campaign import default_workers
-            from .verify import print_summary, run_verify
-
-            _positive_int("--jobs", args.jobs)
-            doc = run_verify(args.out, quick=args.quick, jobs=args.jobs or default_workers(), seed=args.seed,
-                             progress=not args.no_progress, junit=args.junit)
-            print_summary(doc)
-            print(f"wrote {Path(args.out) / 'verdicts.json'}, {Path(args.out) / 'report.html'}")
-            return EXIT_OK if doc["passed"] else EXIT_FAIL
-        if args.command == "report":
-            from reports.render import render_from_dir
-
-            d = Path(args.dir)
-            if not (d / "results.json").is_file():
-                raise FileNotFoundError(f"{d / 'results.json'} does not exist; expected the output directory of "
-                                        "'jetcub verify'")
-            path = render_from_dir(d)
-            print(f"wrote {path}")
-            return EXIT_OK
-        if args.command == "explore":
-            from .explore import run_explore
-
-            _positive_int("--examples", args.examples)
-            summary = run_explore(args.examples, Path(args.out), seed=args.seed)
-            print(json.dumps(summary, indent=1, default=str)[:4000])
-            return EXIT_OK if summary.get("passed", True) else EXIT_FAIL
-        if args.command == "fmu":
-            from . import fmu_check
-
-            if args.action == "build":
-                for path in fmu_check.build(Path(args.out)):
-                    print(f"wrote {path}")
-                return EXIT_OK
-            problems = fmu_check.check(Path(args.out))
-            for name, probs in problems.items():
-                print(f"{name}: {'no problems' if not probs else str(len(probs)) + ' problem(s)'}")
-                for pr in probs:
-                    print(f"  - {pr}")
-            return EXIT_OK if not any(problems.values()) else EXIT_FAIL
-    except (ValueError, FileNotFoundError) as exc:
+        return _run(args)
+    except UsageError as exc:
         print(f"jetcub: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("jetcub: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # noqa: BLE001 - never Python's default exit code 1 (it means "a check failed")
+        import traceback
+
+        log = _log_path(args)
+        try:
+            if not (args.command == "verify" and log.is_file()):  # run_verify already wrote its log
+                log.parent.mkdir(parents=True, exist_ok=True)
+                log.write_text(traceback.format_exc())
+            where = f"; traceback in {log}"
+        except OSError:
+            where = ""
+        print(f"jetcub: internal error: {type(exc).__name__}: {exc}{where}", file=sys.stderr)
+        return EXIT_ERROR
+
+
+def _run(args) -> int:
+    """Dispatch the parsed command line; its exit code."""
+    spec = _spec(args)
+    if args.command == "model":
+        info = model_info(spec)
+        if args.json:
+            print(json.dumps(info, indent=2))
+        else:
+            _print_model_info(info)
+        return EXIT_OK
+    if args.command == "simulate":
+        if args.duration is not None and (not np.isfinite(args.duration) or args.duration <= 0):
+            raise UsageError(f"--duration = {args.duration!r}; expected a positive number of seconds")
+        out = Path(args.out) if args.out else None
+        if args.controller == "none":
+            if args.scenario != "hover":
+                raise UsageError(f"--controller none needs scenario 'hover', got {args.scenario!r}")
+            result = simulate_hover(spec, args.duration or 2.0, args.joint_mode)
+            print(f"hover ({args.joint_mode}): {result['duration_s']:.3f} s simulated, CoM drift "
+                  f"{1e3 * result['com_drift_m']:.4f} mm (bound 1 mm), real-time factor {result['real_time_factor']:.1f}x"
+                  f"  -> {'PASS' if result['passed'] else 'FAIL'}")
+        else:
+            result = simulate_scenario(spec, args.scenario, args.controller, args.joint_mode, args.duration, out,
+                                       fmu=args.fmu)
+            _print_figures(result)
+        if out is not None:
+            _write_json(out / f"{args.scenario}.json", result)
+            print(f"wrote {out / (args.scenario + '.json')}")
+        return STATUS_EXIT[result.get("status", "pass" if result["passed"] else "fail")]
+    if args.command == "verify":
+        from .campaign import default_workers
+        from .verify import print_summary, run_verify
+
+        _positive_int("--jobs", args.jobs)
+        doc = run_verify(args.out, quick=args.quick, jobs=args.jobs or default_workers(), seed=args.seed,
+                         progress=not args.no_progress, junit=args.junit)
+        print_summary(doc)
+        print(f"wrote {Path(args.out) / 'verdicts.json'}, {Path(args.out) / 'report.html'}")
+        return doc["exit_code"]
+    if args.command == "report":
+        from reports.render import render_from_dir
+
+        d = Path(args.dir)
+        if args.markdown:
+            from reports.markdown import verdicts_table
+
+            if not (d / "verdicts.json").is_file():
+                raise UsageError(f"{d / 'verdicts.json'} does not exist; expected the output directory of "
+                                 "'jetcub verify'")
+            print(verdicts_table(json.loads((d / "verdicts.json").read_text())), end="")
+            return EXIT_OK
+        if not (d / "results.json").is_file():
+            raise UsageError(f"{d / 'results.json'} does not exist; expected the output directory of "
+                             "'jetcub verify'")
+        path = render_from_dir(d)
+        print(f"wrote {path}")
+        return EXIT_OK
+    if args.command == "explore":
+        from .explore import run_explore
+
+        _positive_int("--examples", args.examples)
+        summary = run_explore(args.examples, Path(args.out), seed=args.seed)
+        for name, p in summary["properties"].items():
+            print(f"  {p['status'].upper():<5} {name:<12} {p['n_tried']} examples"
+                  + (f"  {p['error']}" if p.get("error") else ""))
+        print(f"wrote {Path(args.out) / 'summary.json'}, {summary['cases']}")
+        return STATUS_EXIT[summary["status"]]
+    if args.command == "fmu":
+        from . import fmu_check
+
+        if args.action == "build":
+            for path in fmu_check.build(Path(args.out)):
+                print(f"wrote {path}")
+            return EXIT_OK
+        problems = fmu_check.check(Path(args.out))
+        for name, probs in problems.items():
+            print(f"{name}: {'no problems' if not probs else str(len(probs)) + ' problem(s)'}")
+            for pr in probs:
+                print(f"  - {pr}")
+        return EXIT_OK if not any(problems.values()) else EXIT_FAIL
+    raise UsageError(f"unknown command {args.command!r}")
 
 
 if __name__ == "__main__":

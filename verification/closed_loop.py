@@ -60,7 +60,11 @@ def _start_trim(plant, model, ref0, init, I_R_B0, s0):
     start = dict(I_p_B=plant.state().I_p_B + offset, I_R_B=I_R_B0, s=s0,
                  I_v_B=init.get("I_v_B", ref0.I_v_G), I_omega_B=init.get("I_omega_B"))
     trim = plant.trim(**start)
-    start.update(s=plant.state().s if s0 is None else s0, T=trim.T.copy())
+    # the thrusts: the trim, or the start's own (``initial["T"]``, e.g. engines at idle)
+    T = trim.T.copy() if init.get("T") is None else np.asarray(init["T"], dtype=float)
+    start.update(s=plant.state().s if s0 is None else s0, T=T)
+    if init.get("T") is not None:
+        plant.reset(**start)
     return trim, start
 
 
@@ -96,8 +100,11 @@ class LoopSetup:
 
 
 def loop_setup(urdf, reference, params: ControllerParams, duration: float, plant_config: PlantConfig | None = None,
-               initial: dict | None = None, record_links: bool = True, posture_schedule: bool = True) -> LoopSetup:
-    """The start of :func:`run_closed_loop` (same arguments): plant, start state, params, Trace meta."""
+               initial: dict | None = None, record_links: bool = True, posture_schedule: bool = True,
+               controller_urdf=None) -> LoopSetup:
+    """The start of :func:`run_closed_loop` (same arguments): plant, start state, params, Trace meta.
+    ``controller_urdf``: the robot the controller's model is built from (default ``urdf``, the
+    plant's): a different one models a controller whose model is wrong."""
     plant_config = plant_config or PlantConfig()
     ratio = params.period / plant_config.dt
     n_sub = int(round(ratio))
@@ -105,7 +112,7 @@ def loop_setup(urdf, reference, params: ControllerParams, duration: float, plant
         raise ValueError(f"control period {params.period} s is not an integer multiple of the physics step "
                          f"{plant_config.dt} s")
     plant = JetPlant(urdf, plant_config)
-    model = RobotModel(urdf)
+    model = RobotModel(urdf if controller_urdf is None else controller_urdf)
     ref0 = reference.sample(0.0)
     init = dict(initial or {})
     I_R_B0 = init.get("I_R_B", ref0.I_R_d)
@@ -130,6 +137,9 @@ def loop_setup(urdf, reference, params: ControllerParams, duration: float, plant
                             scenario=getattr(reference, "name", "?"), joint_names=list(model.joint_names),
                             jet_names=[j.name for j in model.jets],
                             T_max=[j.T_max for j in model.jets], T_min=[j.T_min for j in model.jets],
+                            plant_T_max=[j.T_max for j in plant.jets], plant_T_min=[j.T_min for j in plant.jets],
+                            s_lower=plant.s_lower.tolist(), s_upper=plant.s_upper.tolist(),
+                            joint_limit_margin=params.joint_limit_margin,
                             u1_max=params.u1_max, u2_max=params.u2_max, c0=params.c0, c1=params.c1, c2=params.c2))
     if record_links:
         names, parents = plant.link_names()
@@ -156,36 +166,48 @@ def record_row(trace: Trace, t: float, plant, ps, sample, u1, u2, d, record_link
         residual=d.residual, sv_A_B=d.sv_A_B, sv_Jw=d.sv_Jw, inertia_drift=d.inertia_drift, Vm=d.Vm,
         bounds_active=d.u_bounds_active, qp_iterations=d.qp_iterations, qp_solve_time_s=d.qp_solve_time_s,
         G_B_h_w=d.G_B_h_w, G_B_h_w_dot=d.G_B_h_w_dot, G_B_I0=d.G_B_I0, omega_d_dot=sample.d_omega_d_dot,
+        u1_qp=d.u1_qp, u2_qp=d.u2_qp, u1_qp_tol=d.u1_qp_tol, u2_qp_tol=d.u2_qp_tol, eq20_residual_w=d.residual_w,
+        hddot_star=d.hddot_star, V_plus=d.V_plus, V3_plus=d.V3_plus, Vdot_closed_plus=d.Vdot_closed_plus,
+        eq15_residual_plus=d.eq15_residual_plus, eq20_residual_w_held=d.residual_w_held, G_B_I=d.G_B_I,
     )
+    clips = getattr(plant, "thrust_clip_count", None)
+    if clips is not None:  # the plant's own clip counters, cumulative since the start (JetPlant)
+        trace.append(plant_thrust_clips=np.array(clips), plant_thrust_clip_max=np.array(plant.thrust_clip_max),
+                     plant_joint_clips=np.array(plant.joint_clip_count),
+                     plant_joint_clip_max=np.array(plant.joint_clip_max), plant_rate_saturations=plant.rate_saturations)
 
 
 def finish_trace(trace: Trace) -> Trace:
-    """Arrays, the per-step Lemma 1 premise flag (row assumptions_hold, see
-    verification.scenarios.lemma1_assumptions) and meta['G_B_I0'] (I_0 at the first step)."""
-    from .scenarios import lemma1_assumptions
+    """Arrays, the per-step Lemma 1 premise flag (row assumptions_hold: the hold starting at the
+    row is informative, see verification.lemma1_loop) and meta['G_B_I0'] (I_0 at the first step)."""
+    from .lemma1_loop import assumptions_hold
 
     trace.finish()
     if len(trace.rows.get("t", [])):
-        trace.rows["assumptions_hold"] = lemma1_assumptions(trace)
+        trace.rows["assumptions_hold"] = assumptions_hold(trace)
         trace.meta["G_B_I0"] = np.asarray(trace["G_B_I0"][0]).tolist()
     trace.meta.setdefault("diverged", None)
     return trace
 
 
 def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, plant_config: PlantConfig | None = None,
-                    initial: dict | None = None, record_links: bool = True, posture_schedule: bool = True) -> Trace:
+                    initial: dict | None = None, record_links: bool = True, posture_schedule: bool = True,
+                    controller_urdf=None) -> Trace:
     """Fly ``reference`` (object with ``sample(t)``) for ``duration`` seconds.
 
-    ``initial`` overrides the plant's initial state (keys of JetPlant.reset); by default the
+    ``initial`` overrides the plant's initial state (keys of JetPlant.reset; ``T`` replaces the trim
+    thrusts, e.g. engines at idle); by default the
     plant starts at the home posture with trim thrusts, its CoM at the reference's CoM at t = 0,
     moving with the reference's velocity. Where the home posture cannot hover at the reference's
     start attitude (trim residual > START_TRIM_TOL), the posture is trimmed too (``start_posture``).
     ``record_links`` adds every DART body's pose (rows link_p, link_q) for the 3D views.
     ``posture_schedule``: with a trimmed start posture, s_r follows :class:`PostureSchedule`.
+    ``controller_urdf``: see :func:`loop_setup`.
     A run whose plant diverges stops there: meta['diverged'] = {t, reason} (else None) and the
     trace holds the steps up to it.
     """
-    setup = loop_setup(urdf, reference, params, duration, plant_config, initial, record_links, posture_schedule)
+    setup = loop_setup(urdf, reference, params, duration, plant_config, initial, record_links, posture_schedule,
+                       controller_urdf)
     plant, trace, schedule = setup.plant, setup.trace, setup.schedule
     ctrl = FlightController(setup.model, setup.params)
     state = ctrl.initial_state()

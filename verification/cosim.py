@@ -54,7 +54,7 @@ from plant.dart_plant import PlantConfig, PlantDiverged, PlantState
 
 from reports.trace import Trace
 
-from fmus.controller_fmu import DIAGNOSTICS, parameter_values
+from fmus.controller_fmu import DIAGNOSTICS, diagnostic_labels, parameter_values
 
 from .closed_loop import finish_trace, loop_setup, record_row
 
@@ -258,7 +258,8 @@ class ControllerFmu(FmuInstance):
             self._in = self.vars(var_names("I_p_B", XYZ) + rotation + var_names("I_v_B", XYZ) + var_names("I_omega_B", XYZ)
                                  + var_names("s", J) + var_names("ds", J) + var_names("T", K))
             # the diagnostics: one output group per Diagnostics field (fmus.controller_fmu.DIAGNOSTICS)
-            self._diag = {t: [e for e in DIAGNOSTICS if e[3] == t] for t in ("Real", "Integer", "Boolean")}
+            diag = [(f, prefix, diagnostic_labels(labels, J, K), t, *rest) for f, prefix, labels, t, *rest in DIAGNOSTICS]
+            self._diag = {t: [e for e in diag if e[3] == t] for t in ("Real", "Integer", "Boolean")}
             names = {t: [n for e in entries for n in (var_names(e[1], e[2]) if e[2] else [e[1]])]
                      for t, entries in self._diag.items()}
             ref = (var_names("ref_I_p_G", XYZ) + var_names("ref_I_v_G", XYZ) + var_names("ref_d_omega_d", XYZ)
@@ -268,36 +269,60 @@ class ControllerFmu(FmuInstance):
             self._out_int = self.vars(names["Integer"])
             self._out_bool = self.vars(names["Boolean"])
             self.m, self.nu = len(K), len(K) + len(J)
-            # how to read each Diagnostics field: (field, type, slice of its type's values, scalar?)
-            self._plan, offsets = [], {"Real": self.nu, "Integer": 0, "Boolean": 0}
-            for field, _, labels, t, *_ in DIAGNOSTICS:
-                n = max(len(labels), 1)
-                self._plan.append((field, t, slice(offsets[t], offsets[t] + n), not labels))
+            # how to read each Diagnostics field: Real scalars (field, position), Real arrays (field,
+            # slice, 2-D shape or None), Integer and Boolean scalars (field, position), from one fmi2Get* per type
+            self._real_scalars, self._real_arrays, self._int_fields, self._bool_fields = [], [], [], []
+            offsets = {"Real": self.nu, "Integer": 0, "Boolean": 0}
+            for field, _, labels, t, *_ in diag:
+                n, i = max(len(labels), 1), offsets[t]
+                if t == "Real" and labels:
+                    self._real_arrays.append((field, slice(i, i + n), (3, 3) if field in ("G_B_I0", "G_B_I") else None))
+                else:
+                    {"Real": self._real_scalars, "Integer": self._int_fields, "Boolean": self._bool_fields}[t].append(
+                        (field, i))
                 offsets[t] += n
+            # fields by their position in Diagnostics (positional construction); qp_status_text is no output
+            order = {name: j for j, name in enumerate(Diagnostics.__dataclass_fields__)}
+            self._diag_values = [None] * len(order)
+            self._diag_values[order["qp_status_text"]] = "(FMU)"
+            self._real_scalars = [(order[fl], i) for fl, i in self._real_scalars]
+            self._real_arrays = [(order[fl], sl, shape) for fl, sl, shape in self._real_arrays]
+            self._int_fields = [(order[fl], i) for fl, i in self._int_fields]
+            self._bool_fields = [(order[fl], i) for fl, i in self._bool_fields]
+            f = self.fmu
+            self._get_real = (f.fmi2GetReal, f.component, self._out_real.vr, self._out_real.n, self._out_real.buf)
+            self._get_int = (f.fmi2GetInteger, f.component, self._out_int.vr, self._out_int.n, self._out_int.buf)
+            self._get_bool = (f.fmi2GetBoolean, f.component, self._out_bool.vr, self._out_bool.n, self._out_bool.buf)
+            self._set_real = (f.fmi2SetReal, f.component, self._in.vr, self._in.n, self._in.buf)
         except BaseException:
             self.close()
             raise
 
     def set_inputs(self, ps: PlantState) -> None:
         rotation = ps.I_R_B.ravel() if self.orientation == "matrix" else R_to_quat_xyzw(ps.I_R_B)
-        v, n = self._in.view, len(ps.s)
-        r = 3 + rotation.size
-        v[:3], v[3:r], v[r:r + 3], v[r + 3:r + 6] = ps.I_p_B, rotation, ps.I_v_B, ps.I_omega_B
-        v[r + 6:r + 6 + n], v[r + 6 + n:r + 6 + 2 * n], v[r + 6 + 2 * n:] = ps.s, ps.ds, ps.T
-        self._call("fmi2SetReal", self.fmu.fmi2SetReal, self.fmu.component, self._in.vr, self._in.n, self._in.buf)
+        np.concatenate((ps.I_p_B, rotation, ps.I_v_B, ps.I_omega_B, ps.s, ps.ds, ps.T), out=self._in.view)
+        self._call("fmi2SetReal", *self._set_real)
 
     def outputs(self) -> tuple[np.ndarray, np.ndarray, Diagnostics]:
         """(u1 [N/s], u2 [rad/s], Diagnostics) from the current outputs."""
-        data = {"Real": self.get(self._out_real), "Integer": self.get(self._out_int).tolist(),
-                "Boolean": [bool(b) for b in self.get(self._out_bool)]}
-        values = {field: (data[t][sl][0] if t != "Real" else float(data[t][sl.start])) if scalar else data[t][sl]
-                  for field, t, sl, scalar in self._plan}
-        values["G_B_I0"] = np.asarray(values["G_B_I0"]).reshape(3, 3)
-        x = data["Real"]
+        self._call("fmi2GetReal", *self._get_real)
+        self._call("fmi2GetInteger", *self._get_int)
+        self._call("fmi2GetBoolean", *self._get_bool)
+        x = self._out_real.view.copy()
+        xs, ints, bools = x.tolist(), self._out_int.view.tolist(), self._out_bool.view.tolist()
+        values = self._diag_values  # in Diagnostics' field order, filled in place
+        for j, i in self._real_scalars:
+            values[j] = xs[i]
+        for j, sl, shape in self._real_arrays:
+            values[j] = x[sl] if shape is None else x[sl].reshape(shape)
+        for j, i in self._int_fields:
+            values[j] = ints[i]
+        for j, i in self._bool_fields:
+            values[j] = bool(bools[i])
         r = x[-21:]
         self.reference_sample = SimpleNamespace(I_p_G=r[0:3], I_v_G=r[3:6], d_omega_d=r[6:9],
                                                 I_R_d=r[9:18].reshape(3, 3), rpy=r[18:21])
-        return x[:self.m], x[self.m:self.nu], Diagnostics(qp_status_text="(FMU)", **values)
+        return x[:self.m], x[self.m:self.nu], Diagnostics(*values)
 
     def step(self, t: float, ps: PlantState) -> tuple[np.ndarray, np.ndarray, Diagnostics]:
         """Inputs <- ps (the plant at t), fmi2DoStep(t, period), the outputs."""
@@ -327,6 +352,10 @@ class PlantFmu(FmuInstance):
             for k in jet_names:
                 state_names += var_names(f"jet_l_{k}", XYZ)
             self._out = self.vars(state_names)
+            # the plant's own clip counters (the same attributes as JetPlant's)
+            self._clip_real = self.vars(var_names("thrust_clip_max", jet_names) + var_names("joint_clip_max", joint_names))
+            self._clip_int = self.vars([f"thrust_clip_count_{k}" for k in jet_names]
+                                       + [f"joint_clip_count_{j}" for j in joint_names] + ["rate_saturations"])
             self.steps = 0
             self._read()
         except BaseException:
@@ -341,6 +370,9 @@ class PlantFmu(FmuInstance):
                                  T=x[18 + 2 * n:18 + 2 * n + m])
         self._com, self._com_v = x[i - 3:i], x[i:i + 3]
         self._jet_p, self._jet_l = x[i + 3:i + 3 + 3 * m].reshape(m, 3), x[i + 3 + 3 * m:i + 3 + 6 * m].reshape(m, 3)
+        c, k = self.get(self._clip_real), self.get(self._clip_int)
+        self.thrust_clip_max, self.joint_clip_max = c[:m], c[m:]
+        self.thrust_clip_count, self.joint_clip_count, self.rate_saturations = k[:m], k[m:m + n], int(k[-1])
 
     def state(self) -> PlantState:
         return self._state

@@ -16,7 +16,7 @@ Every tried case is appended to ``<out_dir>/cases.jsonl`` (one JSON object a lin
 index, case, measures, passed, and the exact command that re-evaluates it); ``<out_dir>/summary.json``
 holds the worst case of each property (by its score) and of each target (``worst_by_target``),
 with its command, and whether a property was falsified. :func:`worst_cases` turns a summary into
-the report's worst-case entries (reports.schema ``WorstCase``). Hypothesis' example database lives
+the report's worst-case entries (reports.bundle ``WorstCase``). Hypothesis' example database lives
 in ``<out_dir>/hypothesis-db`` (reused by the next run) unless ``database=False``, which makes a
 run depend on its seed only.
 
@@ -41,11 +41,12 @@ from pathlib import Path
 import numpy as np
 
 from .reduced_loop import ReducedCase, l1_margins, l1_violations, robot_inertia, rounding_floors, simulate
+# the bounds of RANK-A-BBAR (σ_6/σ_1 of [A B̄]) and SV-JW (σ_3 of J̄_ω^s): one home, the registry
+from .requirements import RANK_TOL as RANK_RATIO_MIN
+from .requirements import SV3_MIN as SV_JW_MIN
 from .robot_model import atomic_write_text
 
 PROPERTIES = ("L1-REDUCED", "RANK")
-RANK_RATIO_MIN = 1e-3  # σ_6([A B̄]) / σ_1, issue 5 RANK-A-BBAR
-SV_JW_MIN = 0.1  # σ_3(J̄_ω^s), issue 5 SV-JW
 
 #: per property: measure key -> (requirement probed, target description, "max" | "min"); the
 #: report's worst cases (:func:`worst_cases`) are the extreme case of each
@@ -223,18 +224,23 @@ def run_explore(n_examples: int, out_dir, seed: int | None = 0, horizon: float =
         summary["properties"]["RANK"] = _run(decorate(rank))
     for prop, info in summary["properties"].items():
         info["n_tried"] = counts[prop]
+        if counts[prop] == 0 and info["status"] == "pass":  # nothing was tried: nothing was shown
+            info.update(status="error", error="no example was evaluated")
         w = worst.get(prop)
         info["worst"] = None if w is None else dict(index=w["index"], score=w["score"], measures=w["measures"],
                                                    case=w["case"], command=w["command"])
         info["worst_by_target"] = by_target[prop]
     summary["duration_s"] = time.time() - t0
+    statuses = [p["status"] for p in summary["properties"].values()]
+    summary["status"] = "error" if "error" in statuses or not statuses else ("fail" if "fail" in statuses else "pass")
+    summary["passed"] = summary["status"] == "pass"
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
     return summary
 
 
 def worst_cases(summary: dict) -> list[dict]:
     """The worst case of every target of a :func:`run_explore` summary, as the report's
-    worst-case entries (reports.schema ``WorstCase``: property, target, value, inputs,
+    worst-case entries (reports.bundle ``WorstCase``: property, target, value, inputs,
     reproduce, trace = None)."""
     out = []
     for prop, info in summary["properties"].items():
@@ -247,12 +253,15 @@ def worst_cases(summary: dict) -> list[dict]:
 
 
 def _run(test) -> dict:
-    """Run a hypothesis test; a falsified property is reported, not raised."""
+    """Run a hypothesis test; a falsified property (its assertion failed, after shrinking) is
+    reported as ``fail``, an exception of the checker itself as ``error`` — never as a failure."""
     try:
         test()
-        return dict(falsified=False, error=None)
-    except Exception as e:  # the property failed (after shrinking): report it  # noqa: BLE001
-        return dict(falsified=True, error=f"{type(e).__name__}: {e}"[:2000])
+        return dict(falsified=False, status="pass", error=None)
+    except AssertionError as e:
+        return dict(falsified=True, status="fail", error=f"{type(e).__name__}: {e}"[:2000])
+    except Exception as e:  # noqa: BLE001 - the checker crashed: not a finding about the controller
+        return dict(falsified=False, status="error", error=f"{type(e).__name__}: {e}"[:2000])
 
 
 def read_case_line(cases_path, line: int) -> dict:

@@ -14,9 +14,10 @@ same Trace to the last bit (Gauss-Seidel coupling).
 Measures of a case (:func:`closed_loop_measures`, from the Trace only) and hypothesis targets
 (TARGETS; ``target()`` maximises, so minima are negated):
 
-- ``lemma1_margin``: max over the steps where Lemma 1's premises hold at both ends
-  (``scenarios.lemma1_assumptions``) of (V_{k+1} − V_k)/max(1, V_k) — L1-CLOSED-LOOP's quantity
-  (bound L1_CL_TOL = 1e-6); None when no step qualifies;
+- ``lemma1_margin``: max over the checked control periods (verification.lemma1_loop) of
+  ΔV_k − allowance_k — L1-CLOSED-LOOP's quantity (> 0: V rose more than the measured premise
+  residuals allow); None when no period could be checked (then ``lemma1_ok`` is None: not
+  measured, never counted as ok);
 - ``rank_ratio_min``: min over steps of σ_6/σ_1 of [A B̄] (RANK-A-BBAR, bound 1e-3);
 - ``sv3_min``: min over steps of σ_3(J̄_ω^s) (SV-JW, bound 0.1);
 - ``rot_overshoot_deg``: max over steps of the rotation error minus the initial one [deg]
@@ -30,7 +31,7 @@ Every case is a line of ``<out>/falsify_cases.jsonl`` (index, inputs, measures, 
 that replays it); the worst case of each target is saved as a Trace,
 ``<out>/falsify_worst_<slug>.npz`` (slug: lemma1, rank, sv3, bounded; the file stem is the trace
 label in the report bundle). :func:`run_falsify` returns the report's ``exploration`` schema
-(reports.schema.Exploration). :func:`exploration_bundle` runs the reduced-loop exploration
+(reports.bundle.Exploration). :func:`exploration_bundle` runs the reduced-loop exploration
 (verification.explore) and this search and writes both as ``<out>/exploration.json``.
 
 Found with ``run --examples 60 --seed 0`` (direct loop, 48 s): Lemma 1 margin 1.2e-13 (at zero
@@ -59,7 +60,6 @@ from pathlib import Path
 import numpy as np
 
 from .explore import RANK_RATIO_MIN, SV_JW_MIN, python_command, read_case_line
-from .requirements import L1_CL_TOL  # V_{k+1} − V_k <= L1_CL_TOL·max(1, V_k), L1-CLOSED-LOOP
 from .robot_model import atomic_write_text
 
 #: largest initial attitude offset of the search [rad]
@@ -72,9 +72,9 @@ COM_ERROR_MAX = 0.5  # [m]
 
 #: key of the measure -> (property (requirement probed), target description, sense, slug, hypothesis label)
 TARGETS = {
-    "lemma1_margin": ("L1-CLOSED-LOOP", "closed loop: max over assumption-holding steps of "
-                      "(V_{k+1} - V_k)/max(1, V_k) (maximised; bound 1e-6)", "max", "lemma1",
-                      "max (V[k+1]-V[k])/max(1,V[k]) where Lemma 1 premises hold"),
+    "lemma1_margin": ("L1-CLOSED-LOOP", "closed loop: max over the checked control periods of the rise of V "
+                      "beyond what the premise residuals allow (maximised; bound 0)", "max", "lemma1",
+                      "max (dV - allowance) over checked periods"),
     "rank_ratio_min": ("RANK-A-BBAR", "closed loop: min over steps of sigma6/sigma1 of [A Bbar] "
                        "(minimised; bound 1e-3)", "min", "rank", "-min sigma6/sigma1 [A Bbar]"),
     "sv3_min": ("SV-JW", "closed loop: min over steps of sigma3(Jbar_w^s) (minimised; bound 0.1)", "min", "sv3",
@@ -109,10 +109,13 @@ def _urdf_and_model():
 
 def case_inputs(axis, angle: float, c0: float, c1: float, horizon: float = 2.0, controller_fmu=None) -> dict:
     """The JSON-able inputs of one case: offset ``axis`` (unit 3-vector, frame I) and ``angle``
-    [rad], gains c0, c1 [1/s], ``horizon`` [s], loop (``direct`` or ``fmu`` with its path)."""
+    [rad], gains c0, c1 [1/s], ``horizon`` [s], loop (``direct`` or ``fmu`` with its path).
+    I_0 is frozen at t = 0 (``I0_refreeze`` False, Lemma 1's (15) as printed): at hover the desired
+    attitude is at rest, so the default re-freeze would redefine I_0 — and V — at every step and
+    leave no control period Lemma 1 can be checked on."""
     return dict(axis=[float(a) for a in np.asarray(axis, dtype=float)], angle_rad=float(angle),
                 angle_deg=math.degrees(float(angle)), c0=float(c0), c1=float(c1), horizon_s=float(horizon),
-                reference="hover", loop="direct" if controller_fmu is None else "fmu",
+                reference="hover", I0_refreeze=False, loop="direct" if controller_fmu is None else "fmu",
                 controller_fmu=None if controller_fmu is None else str(Path(controller_fmu).resolve()))
 
 
@@ -131,7 +134,7 @@ def run_case(inputs: dict, record_links: bool = True):
     urdf, model = _urdf_and_model()
     ref = make_reference(inputs["reference"], np.array(START))
     initial = {"I_R_B": start_attitude(inputs, ref.sample(0.0).I_R_d), "s": model.home.copy()}
-    params = ControllerParams(c0=inputs["c0"], c1=inputs["c1"])
+    params = ControllerParams(c0=inputs["c0"], c1=inputs["c1"], I0_refreeze=inputs.get("I0_refreeze", True))
     if inputs["loop"] == "fmu":
         from .cosim import run_cosim
 
@@ -152,14 +155,13 @@ def _num(x) -> float | None:
 
 def closed_loop_measures(trace) -> dict:
     """The measures of one closed-loop Trace (JSON-able; non-finite numbers are None)."""
-    from .scenarios import lemma1_assumptions
+    from .lemma1_loop import lemma1_steps
 
     t = np.asarray(trace["t"], dtype=float)
-    V = np.asarray(trace["V"], dtype=float)
-    ok = lemma1_assumptions(trace)
-    rel = (V[1:] - V[:-1]) / np.maximum(1.0, np.abs(V[:-1]))
-    hold = ok[1:] & ok[:-1] & np.isfinite(rel)
-    i_hold = int(np.argmax(np.where(hold, rel, -np.inf))) if hold.any() else None
+    L = lemma1_steps(trace)
+    excess = L.dV - L.allowance
+    hold = L.checked
+    i_hold = int(np.argmax(np.where(hold, excess, -np.inf))) if hold.any() else None
     sv = np.asarray(trace["sv_A_B"], dtype=float)
     ratio = sv[:, -1] / sv[:, 0]
     sv3 = np.asarray(trace["sv_Jw"], dtype=float)[:, -1]
@@ -173,10 +175,10 @@ def closed_loop_measures(trace) -> dict:
     qp_it = np.asarray(trace["qp_iterations"])
     overshoot = float(np.nanmax(rot) - rot[0])
     m = dict(
-        lemma1_margin=None if i_hold is None else _num(rel[i_hold]),
-        lemma1_margin_t=None if i_hold is None else float(t[i_hold + 1]),
-        lemma1_margin_all=_num(np.nanmax(rel)) if rel.size else None,
-        n_steps=int(rel.size), n_hold=int(hold.sum()), hold_share=float(hold.mean()) if rel.size else 0.0,
+        lemma1_margin=None if i_hold is None else _num(excess[i_hold]),
+        lemma1_margin_t=None if i_hold is None else float(L.t[i_hold]),
+        n_steps=int(L.t.size), n_hold=int(hold.sum()), n_informative=int(L.informative.sum()),
+        hold_share=float(hold.mean()) if L.t.size else 0.0,
         rank_ratio_min=_num(ratio[i_r]), rank_ratio_t=float(t[i_r]),
         sv3_min=_num(sv3[i_s]), sv3_t=float(t[i_s]),
         rot_error0_deg=_num(rot[0]), rot_error_max_deg=_num(np.nanmax(rot)), rot_overshoot_deg=_num(overshoot),
@@ -188,7 +190,7 @@ def closed_loop_measures(trace) -> dict:
     m["bounded"] = bool(diverged is None and finite and overshoot <= ROT_OVERSHOOT_MAX
                         and m["com_error_max_m"] is not None and m["com_error_max_m"] < COM_ERROR_MAX)
     m["qp_ok"] = qp_failures == 0
-    m["lemma1_ok"] = m["lemma1_margin"] is None or m["lemma1_margin"] <= L1_CL_TOL
+    m["lemma1_ok"] = None if m["lemma1_margin"] is None else m["lemma1_margin"] <= 0.0
     m["rank_ok"] = m["rank_ratio_min"] is not None and m["rank_ratio_min"] >= RANK_RATIO_MIN
     m["sv_ok"] = m["sv3_min"] is not None and m["sv3_min"] >= SV_JW_MIN
     return json.loads(json.dumps(m))  # plain JSON types, exactly as a replay reads them back
@@ -230,7 +232,7 @@ def run_falsify(n_examples: int, out_dir, seed: int | None = 0, horizon: float =
     """Search ``n_examples`` hypothesis examples (offset axis, angle ≤ ``max_offset`` [rad], c0,
     c1) with ``target()`` on each of TARGETS; write ``falsify_cases.jsonl``, the worst cases'
     Traces and ``falsify_summary.json`` (with counts) under ``out_dir``; return the exploration
-    summary (reports.schema ``Exploration`` form). ``seed`` (None: hypothesis' own randomness)
+    summary (reports.bundle ``Exploration`` form). ``seed`` (None: hypothesis' own randomness)
     fixes the search: no example database is used, so a rerun with the same seed gives the same
     cases. ``quick`` only names the profile (the budget is ``n_examples``)."""
     from hypothesis import HealthCheck, Phase, given, settings, target
@@ -261,8 +263,8 @@ def run_falsify(n_examples: int, out_dir, seed: int | None = 0, horizon: float =
         inputs = case_inputs(axis, angle, g[0], g[1], horizon, controller_fmu)
         m, trace = evaluate_case(inputs)
         for key, (_, _, sense, _, label) in TARGETS.items():
-            v = m[key] if m[key] is not None else (-1.0 if key == "lemma1_margin" else None)
-            if v is not None:  # (V_{k+1} − V_k)/max(1, V_k) >= −1: −1 stands for "no qualifying step"
+            v = m[key]
+            if v is not None:  # None: not measured in this case (no target; counted as unmeasured)
                 target(v if sense == "max" else -v, label=label)
         lines[0] += 1
         rec = dict(index=lines[0], inputs=inputs, measures=m, command=_replay_command(cases_path, lines[0]))
@@ -290,8 +292,9 @@ def run_falsify(n_examples: int, out_dir, seed: int | None = 0, horizon: float =
     records = [json.loads(x) for x in cases_path.read_text().splitlines()]
     stats = dict(duration_s=time.time() - t0, horizon_s=horizon, max_offset_deg=math.degrees(max_offset),
                  loop="direct" if controller_fmu is None else "fmu",
-                 violations={k: sum(not r["measures"][k] for r in records)
+                 violations={k: sum(r["measures"][k] is False for r in records)
                              for k in ("bounded", "qp_ok", "lemma1_ok", "rank_ok", "sv_ok")},
+                 unmeasured={k: sum(r["measures"][k] is None for r in records) for k in ("lemma1_ok",)},
                  cases_with_holding_steps=sum(r["measures"]["n_hold"] > 0 for r in records),
                  trace_files={wc["trace"]: f"{wc['trace']}.npz" for wc in worst_cases})
     atomic_write_text(out / "falsify_summary.json", json.dumps(dict(summary, details=stats), indent=1))
@@ -322,7 +325,7 @@ def exploration_bundle(out_dir, quick: bool, seed: int | None = 0, *, jobs: int 
                        n_falsify: int | None = None, controller_fmu=None) -> dict:
     """The reduced-loop exploration (verification.explore: L1-REDUCED and the rank conditions at
     random states, in ``out_dir/explore``) and the closed-loop falsification (:func:`run_falsify`,
-    files in ``out_dir``), their worst cases merged into one reports.schema ``Exploration`` dict,
+    files in ``out_dir``), their worst cases merged into one reports.bundle ``Exploration`` dict,
     written atomically to ``out_dir/exploration.json`` and returned.
 
     Budgets: QUICK_BUDGET when ``quick`` (measured 10 s on 2 cores with ``jobs=2``), FULL_BUDGET

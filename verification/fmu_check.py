@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -70,7 +71,6 @@ def check(out_dir=None) -> dict[str, list[str]]:
 
 #: wall time of the OSQP call: measured, not computed (excluded from the equivalence)
 NOT_DETERMINISTIC = {"qp_solve_time_s"}
-EQUIVALENCE_TOL = 1e-12
 
 
 def max_row_difference(a, b) -> tuple[float, str]:
@@ -90,10 +90,44 @@ def max_row_difference(a, b) -> tuple[float, str]:
     return worst, where
 
 
+def valid_verdict(fmus: list[Path], problems: dict, info: dict):
+    """FMU-VALID from the validators' problem lists ({fmu name: [problem, ...]})."""
+    from .requirements import Verdict
+
+    n_prob = sum(len(v) for v in problems.values())
+    names = ", ".join(p.name for p in fmus)
+    ok = n_prob == 0 and len(fmus) == 2
+    return Verdict("FMU-VALID", "pass" if ok else "fail",
+                   f"{n_prob} problem(s) in {len(fmus)} FMU(s) ({names}) by fmpy validate_fmu and fmutool -check",
+                   float(n_prob), [(name, pr, "no problem") for name, prs in problems.items() for pr in prs], n_prob,
+                   [info[p.name]["path"] for p in fmus if p.name in info], {"problems": problems})
+
+
+def equivalence_verdict(direct, fmu, duration: float, evidence: list[str]):
+    """FMU-EQUIVALENT from two Traces of the same run (direct call, controller FMU in the loop)."""
+    from .requirements import EQUIVALENCE_TOL, Verdict, error
+
+    if len(direct["t"]) == 0 or len(fmu["t"]) == 0:
+        return error("FMU-EQUIVALENT", "a run has no step")
+    if len(direct["t"]) != len(fmu["t"]):
+        return Verdict("FMU-EQUIVALENT", "fail", f"the runs differ in length: {len(direct['t'])} vs {len(fmu['t'])} "
+                       "control steps", math.inf, [("t", len(fmu["t"]), len(direct["t"]))], 1, evidence)
+    worst, where = max_row_difference(direct, fmu)
+    ok = worst <= EQUIVALENCE_TOL
+    n_rows = len(set(direct.rows) & set(fmu.rows))
+    measured = (f"largest difference {worst:.3g} over {n_rows} Trace rows and {len(direct['t'])} steps of Task 1 "
+                f"({duration:g} s)" + (f", in row {where}" if where else " (bit-identical)"))
+    return Verdict("FMU-EQUIVALENT", "pass" if ok else "fail", measured, worst,
+                   [] if ok else [(where, worst, EQUIVALENCE_TOL)], 0 if ok else 1, evidence,
+                   {"duration_s": duration, "worst_row": where, "rows_compared": n_rows,
+                    "excluded": sorted(NOT_DETERMINISTIC), "coupling": "gauss-seidel"})
+
+
 def verdicts(out: Path, quick: bool, info: dict) -> list:
     """FMU-VALID and FMU-EQUIVALENT for ``jetcub verify``: build both FMUs into ``out/fmus``, run
     both validators, and fly Task 1 (5 s; quick 1 s) with the controller FMU in the loop and with
-    the direct call. ``info`` receives {fmu name: {path, sha256, problems}}."""
+    the direct call. ``info`` receives {fmu name: {path, sha256, problems}}. A validator or run
+    that raises makes its verdict an error (with the exception)."""
     import hashlib
 
     import numpy as np
@@ -101,43 +135,42 @@ def verdicts(out: Path, quick: bool, info: dict) -> list:
     from controller.params import ControllerParams
     from controller.references import make_reference
 
+    from .campaign import START
     from .closed_loop import run_closed_loop
     from .cosim import run_cosim
-    from .requirements import Verdict, not_measured
+    from .requirements import error
     from .robot_model import urdf_path
 
     out = Path(out)
-    fmu_dir = out / "fmus"
     try:
-        paths = build(fmu_dir)
+        paths = build(out / "fmus")
     except Exception as exc:  # noqa: BLE001 - the verdict carries the error
-        return [not_measured("FMU-VALID", f"FMU build failed: {exc}"),
-                not_measured("FMU-EQUIVALENT", f"FMU build failed: {exc}")]
+        why = f"the FMU build raised {type(exc).__name__}: {exc}"
+        return [error("FMU-VALID", why), error("FMU-EQUIVALENT", why)]
     fmus = [p for p in paths if str(p).endswith(".fmu")]
-    problems = check_all(fmus)
     for p in fmus:
         info[p.name] = {"path": str(Path(p).relative_to(out)), "sha256": hashlib.sha256(Path(p).read_bytes()).hexdigest(),
-                        "problems": problems[p.name]}
-    n_prob = sum(len(v) for v in problems.values())
-    valid = Verdict("FMU-VALID", f"{n_prob} problem(s) in {len(fmus)} FMUs (fmpy validate_fmu + fmutool -check)",
-                    "pass" if n_prob == 0 and len(fmus) == 2 else "fail",
-                    [(name, pr, "no problem") for name, prs in problems.items() for pr in prs], n_prob,
-                    [info[p.name]["path"] for p in fmus], {"problems": problems})
+                        "problems": []}
+    try:
+        problems = check_all(fmus)
+    except Exception as exc:  # noqa: BLE001
+        valid = error("FMU-VALID", f"a validator raised {type(exc).__name__}: {exc}")
+    else:
+        for p in fmus:
+            info[p.name]["problems"] = problems[p.name]
+        valid = valid_verdict(fmus, problems, info)
     duration = 1.0 if quick else 5.0
-    controller_fmu = next(p for p in fmus if "Controller" in p.name)
-    ref = make_reference("task1", np.array([0.0, 0.0, 5.0]))
-    params = ControllerParams()
-    direct = run_closed_loop(urdf_path(), ref, params, duration, record_links=False)
-    fmu = run_cosim(urdf_path(), ref, params, duration, record_links=False, controller_fmu=controller_fmu)
-    worst, where = max_row_difference(direct, fmu)
-    same_len = len(direct["t"]) == len(fmu["t"])
-    ok = same_len and worst <= EQUIVALENCE_TOL
-    equiv = Verdict("FMU-EQUIVALENT", worst if same_len else f"lengths differ: {len(direct['t'])} vs {len(fmu['t'])}",
-                    "pass" if ok else "fail", [] if ok else [(where, worst, EQUIVALENCE_TOL)], 0 if ok else 1,
-                    [info[controller_fmu.name]["path"]],
-                    {"duration_s": duration, "worst_row": where, "rows_compared": len(set(direct.rows) & set(fmu.rows)),
-                     "excluded": sorted(NOT_DETERMINISTIC), "coupling": "gauss-seidel"})
-    return [valid, equiv]
+    controller_fmu = next((p for p in fmus if "Controller" in p.name), None)
+    if controller_fmu is None:
+        return [valid, error("FMU-EQUIVALENT", "no controller FMU was built")]
+    try:
+        ref = make_reference("task1", np.array(START))
+        params = ControllerParams()
+        direct = run_closed_loop(urdf_path(), ref, params, duration, record_links=False)
+        fmu = run_cosim(urdf_path(), ref, params, duration, record_links=False, controller_fmu=controller_fmu)
+    except Exception as exc:  # noqa: BLE001
+        return [valid, error("FMU-EQUIVALENT", f"the run raised {type(exc).__name__}: {exc}")]
+    return [valid, equivalence_verdict(direct, fmu, duration, [info[controller_fmu.name]["path"]])]
 
 
 def controller_fmu_path(out: Path) -> Path:

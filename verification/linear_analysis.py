@@ -124,6 +124,61 @@ def nonlinear_system(G_B_I0: np.ndarray, c0: float, c1: float) -> control.Nonlin
 
 
 # ---------------------------------------------------------------------------------------------
+# Along Task 1's R_d(t): a time-periodic linearisation (Floquet)
+# ---------------------------------------------------------------------------------------------
+
+
+def tracking_error_rhs(x: np.ndarray, t: float, loop: ReducedLoop) -> np.ndarray:
+    """d/dt (φ, h̃, h̃̇) of the NONLINEAR reduced loop tracking the loop's R_d(t), at time t [s]:
+    E = R_dᵀR = exp(S(φ)), Ė = E S(ω) − S(ω_d) E gives φ̇ = J_r⁻¹(φ)(ω − Eᵀω_d); h̃ = h − I_0 ω_d,
+    h̃̇ = ḣ − I_0 ω̇_d, d/dt h̃̇ = ḧ* − I_0 ω̈_d (the shipped law through ReducedLoop.evaluate)."""
+    d = loop.desired(t)
+    I0 = loop.I0
+    phi, ht, htd = x[:3], x[3:6], x[6:9]
+    E = so3_exp(phi)
+    y = np.concatenate([R_to_quat_xyzw(d.I_R_d @ E), ht + I0 @ d.d_omega_d, htd + I0 @ d.d_omega_d_dot])
+    _, _, _, omega, hdd = loop.evaluate(t, y)
+    return np.concatenate([right_jacobian_inv(phi) @ (omega - E.T @ d.d_omega_d), htd, hdd - I0 @ d.d_omega_d_ddot])
+
+
+def tracking_jacobian(loop: ReducedLoop, t: float, eps: float = 1e-6) -> np.ndarray:
+    """A(t): central-difference Jacobian of :func:`tracking_error_rhs` at x = 0 (R = R_d(t))."""
+    J = np.empty((9, 9))
+    for j in range(9):
+        e = np.zeros(9)
+        e[j] = eps
+        J[:, j] = (tracking_error_rhs(e, t, loop) - tracking_error_rhs(-e, t, loop)) / (2 * eps)
+    return J
+
+
+#: subintervals of one period for the monodromy matrix (midpoint rule: second order in the step)
+FLOQUET_STEPS = 100
+
+
+def floquet_task1(G_B_I0: np.ndarray, c0: float, c1: float, steps: int = FLOQUET_STEPS) -> dict:
+    """Floquet analysis of the reduced loop linearised along Task 1's R_d(t): after its ramp-in
+    the desired body rate ω_d(t) is periodic with the roll/pitch period 1/f (Sec. IV C: 0.25 Hz;
+    the yaw spin is uniform), so the error dynamics ẋ = A(t) x are periodic. The monodromy matrix
+    Φ(T) = Π exp(A(t_i + h/2) h) over one period; Floquet exponents ln|eig Φ| / T [1/s]. Returns
+    the slowest decay rate −max exponent (the rate a small error falls at, on average) and the
+    exponents."""
+    from scipy.linalg import expm
+
+    from controller.paper import TASK1_FREQUENCY
+    from controller.references import RAMP_DURATION
+
+    loop = ReducedLoop(ReducedCase(G_B_I0=G_B_I0, c0=c0, c1=c1, reference="task1"))
+    period = 1.0 / TASK1_FREQUENCY
+    h = period / steps
+    Phi = np.eye(9)
+    for i in range(steps):
+        Phi = expm(tracking_jacobian(loop, RAMP_DURATION + (i + 0.5) * h) * h) @ Phi
+    mu = np.log(np.abs(np.linalg.eigvals(Phi))) / period
+    return dict(c0=float(c0), c1=float(c1), period_s=period, exponents=sorted(float(x) for x in mu),
+                slowest_rate=float(-mu.max()), stable=bool(mu.max() < 0))
+
+
+# ---------------------------------------------------------------------------------------------
 # Modal quantities
 # ---------------------------------------------------------------------------------------------
 

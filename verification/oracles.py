@@ -10,7 +10,7 @@ import pinocchio as pin
 from controller.model import RobotModel
 from plant.dart_plant import JetPlant
 
-TOL = 1e-9
+from .requirements import ORACLE_TOL as TOL
 
 
 def _random_rotation(rng: np.random.Generator) -> np.ndarray:
@@ -19,10 +19,13 @@ def _random_rotation(rng: np.random.Generator) -> np.ndarray:
     return pin.Quaternion(q[3], q[0], q[1], q[2]).toRotationMatrix()
 
 
-def plant_oracle(urdf, n_states: int, seed: int) -> dict:
-    """Max abs difference per quantity over ``n_states`` random states (seeded)."""
+def plant_oracle(urdf, n_states: int, seed: int, model_urdf=None) -> dict:
+    """Max abs difference per quantity over ``n_states`` random states (seeded); ``model_urdf``:
+    the robot pinocchio loads (default: the same ``urdf`` as DART)."""
+    if n_states < 1:
+        raise ValueError(f"plant_oracle: n_states = {n_states!r}; expected >= 1")
     rng = np.random.default_rng(seed)
-    plant, model = JetPlant(urdf), RobotModel(urdf)
+    plant, model = JetPlant(urdf), RobotModel(urdf if model_urdf is None else model_urdf)
     T = np.array([60.0, 75.0, 120.0, 130.0])
     pdata = model.model.createData()
     worst: dict[str, float] = {}

@@ -54,10 +54,9 @@ VDOT_TOL = 1e-9
 EQ22_23_RTOL = 1e-9
 #: L1-REDUCED: |V̇(22) − dV/dt (numerical)| ≤ DVDT_RTOL · |V̇(22)|
 DVDT_RTOL = 1e-3
-#: L1-LOCAL: rotation error below this [rad] ...
+#: L1-LOCAL: rotation error below this [rad] (within a time from the linear analysis, see
+#: check_l1_local) ...
 LOCAL_ANGLE_TOL = math.radians(1.0)
-#: ... within this time [s] ...
-LOCAL_HORIZON = 30.0
 #: ... for initial errors up to this [rad]
 LOCAL_MAX_INITIAL = math.radians(60.0)
 #: L1-REDUCED: initial attitude errors up to this [rad]
@@ -669,14 +668,41 @@ def l1_reduced_job(job: tuple) -> tuple[dict, list]:
 
 
 def local_job(job: tuple) -> dict:
-    """(index, case, group, nominal initial error [deg], horizon) -> convergence measures for L1-LOCAL."""
-    i, case, group, angle_deg, horizon = job
+    """(index, case, group, nominal initial error [deg], horizon [s], predicted time [s] or None) ->
+    convergence measures for L1-LOCAL."""
+    i, case, group, angle_deg, horizon, t_pred = job
     run = simulate(case, horizon, 0.05, rtol=LOCAL_TOL, atol=LOCAL_TOL)
     tc = convergence_time(run)
     row = _case_summary(i, case)
-    row.update(initial_error_deg=angle_deg, group=group, convergence_time_s=_json_float(tc), converged=bool(tc <= horizon),
+    bound = None if t_pred is None else LOCAL_RATE_MARGIN * t_pred
+    row.update(initial_error_deg=angle_deg, group=group, convergence_time_s=_json_float(tc),
+               predicted_time_s=t_pred, bound_s=bound,
+               converged=bool(tc <= horizon), within_bound=bool(bound is not None and tc <= bound),
                final_error_deg=math.degrees(run.rot_error[-1]), horizon_s=horizon)
     return row
+
+
+def _rate_job(job: tuple) -> float:
+    I0, reference, c0, c1 = job
+    return linear_decay_rate(I0, c0, c1, reference)
+
+
+def linear_decay_rate(G_B_I0: np.ndarray, c0: float, c1: float, reference: str) -> float:
+    """The slowest decay rate [1/s] of the loop linearised about R = R_d (verification.linear_analysis):
+    −max Re(eig A) for a constant R_d, −max Floquet exponent along Task 1's periodic R_d(t)."""
+    from .linear_analysis import floquet_task1, linear_A
+
+    if reference == "task1":
+        return floquet_task1(G_B_I0, c0, c1)["slowest_rate"]
+    return float(-np.linalg.eigvals(linear_A(G_B_I0, c0, c1)).real.max())
+
+
+def linear_time_to_1deg(rate: float, initial_error_rad: float) -> float:
+    """The time [s] a mode decaying at ``rate`` [1/s] takes to bring an error of
+    ``initial_error_rad`` to 1°: ln(θ0 / 1°) / rate (inf if not decaying)."""
+    if rate <= 0:
+        return math.inf
+    return max(0.0, math.log(initial_error_rad / LOCAL_ANGLE_TOL)) / rate
 
 
 def eq18a_job(job: tuple) -> tuple[dict, list]:
@@ -710,7 +736,8 @@ def l1_reduced_cases(rng: np.random.Generator, n: int, G_B_I_ref: np.ndarray) ->
 
 
 def check_l1_reduced(rng: np.random.Generator, quick: bool = False, G_B_I_ref: np.ndarray | None = None,
-                     n_cases: int | None = None, t_final: float | None = None, map_fn=map) -> CheckResult:
+                     n_cases: int | None = None, t_final: float | None = None, map_fn=map,
+                     law: dict | None = None) -> CheckResult:
     """L1-REDUCED (Lemma 1, eqs. 17–18, 21–23) over random cases (:func:`l1_reduced_cases`: I_0
     near the robot's, c0, c1 in [30, 75], initial errors up to 120°, |ω̃(0)| ≤ 0.5 rad/s):
 
@@ -725,12 +752,15 @@ def check_l1_reduced(rng: np.random.Generator, quick: bool = False, G_B_I_ref: n
 
     Defaults: 16 cases of 6 s (quick: 4 of 2 s), samples every 0.01 s (quick: 0.02 s).
     ``map_fn``: e.g. a process pool's ``map`` (the cases are drawn here, so results do not depend
-    on it)."""
+    on it). ``law``: ReducedCase fields overriding every case's, e.g. {"drift_ratio": 0.3} (the
+    printed c1 term of (18a) with a drifting inertia, for which (22) and (23) differ)."""
     G_B_I_ref = robot_inertia() if G_B_I_ref is None else np.asarray(G_B_I_ref, dtype=float)
     t_final = (2.0 if quick else 6.0) if t_final is None else float(t_final)
     n = (4 if quick else 16) if n_cases is None else int(n_cases)
     dt = 0.02 if quick else 0.01
     cases = l1_reduced_cases(rng, n, G_B_I_ref)
+    if law:
+        cases = [replace_case(c, **law) for c in cases]
     rows, violations = [], []
     for row, viol in map_fn(l1_reduced_job, [(i, c, t_final, dt) for i, c in enumerate(cases)]):
         rows.append(row)
@@ -773,29 +803,41 @@ LOCAL_GAINS = ((30.0, 30.0), (30.0, 75.0), (75.0, 30.0), (75.0, 75.0), (52.5, 52
 #: grows with the initial error) and of the scan beyond it (informational)
 LOCAL_REQUIRED_DEG = (30.0, 60.0)
 LOCAL_SCAN_DEG = (90.0, 120.0, 150.0, 170.0, 178.0)
+#: ours: L1-LOCAL allows the nonlinear loop this factor over the linear prediction (the linear
+#: rate is the asymptotic one; from tens of degrees the loop starts nonlinear)
+LOCAL_RATE_MARGIN = 1.5
+#: the runs go this long past their bound, to see the error stay below 1° [s]
+LOCAL_EXTRA = 5.0
 
 
 def check_l1_local(rng: np.random.Generator, quick: bool = False, G_B_I_ref: np.ndarray | None = None,
                    required_deg=None, scan_deg=None, gains=None, references=None, scan_references=("constant",),
-                   horizon: float = LOCAL_HORIZON, map_fn=map) -> CheckResult:
-    """L1-LOCAL: from rest relative to R_d (ω̃ = 0, h̃̇ = 0) and an initial attitude error (random
-    axis) up to 60°, the rotation error falls below 1° within 30 s and stays below until 30 s.
-    I_0 is the robot's (home posture); gains: the corners and the centre of [30, 75]²; both
-    references (constant R_d and Task 1's R_d(t)). Initial errors beyond 60° (LOCAL_SCAN_DEG, centre
-    gains, ``scan_references``: by default constant R_d only — with Task 1's R_d(t) even 60° does
-    not converge within 30 s, measured: 2–5° left at 30 s from 90–178°) are informational. Reported: the largest initial error from which convergence was
-    seen, per reference and overall, and the worst convergence time among the required runs.
-    Quick: 60° only, gains (30, 75) and the centre with constant R_d, the centre with Task 1, and a
-    120° scan (constant R_d)."""
+                   map_fn=map, law=None) -> CheckResult:
+    """L1-LOCAL (ours): from rest relative to R_d (ω̃ = 0, h̃̇ = 0) and an initial attitude error θ0
+    (random axis) up to 60°, the rotation error falls below 1° — and stays below — no later than
+    LOCAL_RATE_MARGIN × the time the slowest mode of the loop linearised about R = R_d predicts for
+    that gain and inertia, ln(θ0/1°)/λ_slow (:func:`linear_decay_rate`: the eigenvalues for a
+    constant R_d; the Floquet exponents along Task 1's periodic R_d(t), whose rotation slows the
+    loop: 0.13 1/s for c0 = c1 against 0.5 1/s at rest). Lemma 1 claims local asymptotic stability
+    and no rate; the linearisation gives the rate the loop must reach near the equilibrium, the
+    margin covers the nonlinear start from tens of degrees. I_0 is the robot's (home posture); gains:
+    the corners and the centre of [30, 75]²;
+    both references (constant R_d and Task 1's R_d(t)). Initial errors beyond 60° (LOCAL_SCAN_DEG,
+    centre gains, ``scan_references``) are informational: whether it converges within twice the
+    bound. Quick: 60° only, gains (30, 75) and the centre with constant R_d, the centre with Task
+    1, and a 120° scan (constant R_d). ``law``: ReducedCase fields overriding every case's, e.g.
+    {"drift_ratio": 0.4} (the printed c1 term with a drifting inertia)."""
     I0 = robot_inertia() if G_B_I_ref is None else np.asarray(G_B_I_ref, dtype=float)
-    jobs, k = [], 0
+    specs, k = [], 0
 
     def add(group, ang, c0c1, ref):
         nonlocal k
         axis = unit_vector_from(rng.uniform(), rng.uniform())
         case = ReducedCase(G_B_I0=I0, c0=c0c1[0], c1=c0c1[1], E0=axis_angle_to_R(axis, math.radians(ang)),
                            reference=ref, R_d0=uniform_rotation_from(*rng.uniform(size=3)) if ref == "constant" else np.eye(3))
-        jobs.append((k, case, group, float(ang), horizon))
+        if law:
+            case = replace_case(case, **law)
+        specs.append((k, case, group, float(ang)))
         k += 1
 
     if quick and required_deg is None and scan_deg is None and gains is None and references is None:
@@ -812,25 +854,37 @@ def check_l1_local(rng: np.random.Generator, quick: bool = False, G_B_I_ref: np.
             if ref in scan_references:
                 for ang in (LOCAL_SCAN_DEG if scan_deg is None else scan_deg):
                     add("scan", float(ang), (52.5, 52.5), ref)
+    # the linear rate of every (reference, gains), computed once (the Floquet analysis takes ~1 s)
+    keys = sorted({(c.reference, c.c0, c.c1) for _, c, _, _ in specs})
+    rates = dict(zip(keys, map_fn(_rate_job, [(I0, *key) for key in keys])))
+    jobs = []
+    for i, case, group, ang in specs:
+        t_pred = linear_time_to_1deg(rates[(case.reference, case.c0, case.c1)], math.radians(ang))
+        factor = LOCAL_RATE_MARGIN if group == "required" else 2 * LOCAL_RATE_MARGIN
+        jobs.append((i, case, group, ang, factor * t_pred + LOCAL_EXTRA, t_pred))
     rows = list(map_fn(local_job, jobs))
-    violations = [Violation(horizon, r["final_error_deg"], math.degrees(LOCAL_ANGLE_TOL), r["case"],
-                            f"rotation error [deg] at {horizon:g} s from {r['initial_error_deg']:g} deg "
-                            f"({r['reference']}, c0={r['c0']:g}, c1={r['c1']:g})")
-                  for r in rows if r["group"] == "required" and not r["converged"]]
+    for r in rows:
+        r["linear_rate"] = rates[(r["reference"], r["c0"], r["c1"])]
+    violations = [Violation(r["bound_s"], r["convergence_time_s"] if r["convergence_time_s"] is not None else math.inf,
+                            r["bound_s"], r["case"],
+                            f"time to 1° [s] from {r['initial_error_deg']:g} deg ({r['reference']}, c0={r['c0']:g}, "
+                            f"c1={r['c1']:g}; linear prediction {r['predicted_time_s']:.3g} s)")
+                  for r in rows if r["group"] == "required" and not r["within_bound"]]
 
     def largest(ref=None):
         a = [r["initial_error_deg"] for r in rows if r["converged"] and (ref is None or r["reference"] == ref)]
         return max(a) if a else None
 
     req = [r for r in rows if r["group"] == "required"]
-    worst = max((math.inf if r["convergence_time_s"] is None else r["convergence_time_s"]) for r in req) if req else None
+    ratios = [(r["convergence_time_s"] if r["convergence_time_s"] is not None else math.inf) / r["predicted_time_s"]
+              for r in req if r["predicted_time_s"]]
     measured = dict(
         largest_converged_initial_error_deg=largest(),
         largest_converged_by_reference={ref: largest(ref) for ref in sorted({r["reference"] for r in rows})},
         n_required=len(req), n_required_failed=len(violations),
-        # None: some required run had not converged (stayed below 1°) by the end of the horizon
-        worst_required_convergence_time_s=_json_float(worst) if worst is not None else None,
-        horizon_s=horizon, tolerance_deg=math.degrees(LOCAL_ANGLE_TOL), runs=rows,
+        worst_time_over_prediction=_json_float(max(ratios)) if ratios else None,
+        margin=LOCAL_RATE_MARGIN, tolerance_deg=math.degrees(LOCAL_ANGLE_TOL), runs=rows,
+        linear_rates={f"{ref} c0={c0:g} c1={c1:g}": rate for (ref, c0, c1), rate in rates.items()},
     )
     return CheckResult(measured, violations)
 

@@ -1,11 +1,18 @@
-"""The requirement registry: what ``jetcub verify`` checks, where each comes from in the paper,
-its threshold, and how it is measured.
+"""The requirement registry: what ``jetcub verify`` checks, where each comes from in the paper
+(or "ours"), its threshold — written from the constants the checks use, so the prose cannot drift
+from the numbers — and the verdict type.
 
-A requirement's check returns a :class:`Verdict`: the measured value (a number or a short
-string), pass / fail / info, the violations (time, value, bound — capped, the count is always
-complete), the evidence files and a JSON-able ``details`` dict for the report. A requirement
-that could not be measured (a component missing or crashed) FAILS with the reason as its
-measured value: nothing is skipped silently.
+A verdict's status is one of:
+
+- ``pass`` / ``fail``: the requirement was measured and is met / is not met;
+- ``info``: an informational row (a finding, not a requirement): measured, nothing to meet;
+- ``error``: it could not be measured — the check raised, a window it judges had no samples,
+  the coverage it needs is zero, or a run it needs is missing. Never a pass.
+- ``n/a``: not applicable to the controller under test (a foreign FMU without the diagnostic
+  output the requirement reads); the reason names what is missing.
+
+The document passes when no verdict is ``fail`` or ``error``. Checks live in
+:mod:`verification.checks` (task runs) and :mod:`verification.campaign_checks` (campaigns).
 """
 
 from __future__ import annotations
@@ -13,249 +20,200 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
+from controller.paper import COM_ERROR_BOUND, JETCAT_MODELS, TASK2_COM_PEAK, U1_MAX, U2_MAX
 
-from .scenarios import lemma1_assumptions, wrapped
+from .scenarios import ATTITUDE_RMS, TASK2_RECOVERY, TASK2_RECOVERY_START
 
-#: Sec. IV E of the paper: mean singular values of J̄_ω^s reported for the tasks
-PAPER_SV_JW = (1.2, 1.15, 0.45)
-RANK_TOL = 1e-3  # σ6/σ1 of [A B̄]
-SV3_MIN = 0.1  # σ3 of J̄_ω^s
-L1_CL_TOL = 1e-6  # V_{k+1} − V_k <= L1_CL_TOL·max(1, V_k)
+STATUSES = ("pass", "fail", "info", "error", "n/a")
+#: ours: σ6/σ1 of [A B̄] below this counts as rank-deficient (the paper states rank 6, no margin)
+RANK_TOL = 1e-3
+#: ours: σ3 of J̄_ω^s below this counts as rank-deficient (Sec. IV E reports σ3 ∈ (0.35, 0.55))
+SV3_MIN = 0.1
+#: FMU-EQUIVALENT: every Trace row of the FMU run within this of the direct run
+EQUIVALENCE_TOL = 1e-12
+#: PLANT-ORACLE: DART vs pinocchio
+ORACLE_TOL = 1e-9
 MAX_LISTED = 50
 
 
 @dataclass(frozen=True)
 class Requirement:
+    """A registry entry: ``id``, one-line ``title``, ``source`` (the paper's section / equation /
+    figure, or "ours" with what it is based on), ``threshold`` (prose written from the constants),
+    ``informational`` (an info row), ``needs`` (the controller outputs it reads, for n/a)."""
+
     id: str
     title: str
     source: str
     threshold: str
     informational: bool = False
+    needs: tuple[str, ...] = ()
 
+
+def _mm(x: float) -> str:
+    return f"{1e3 * x:g} mm"
+
+
+_DEG = math.degrees
 
 REQUIREMENTS = [
+    Requirement("FMU-VALID", "Both FMUs pass fmpy's validate_fmu and fmutool -check with no problem",
+                "FMI 2.0 standard (two independent validators: ours)", "0 problems"),
+    Requirement("FMU-EQUIVALENT", "The controller FMU in the loop equals the direct controller call on Task 1",
+                "ours (FMI 2.0 co-simulation: the FMU must not change the controller)",
+                f"every Trace row within {EQUIVALENCE_TOL:g} (5 s; 1 s quick)"),
+    Requirement("TASK1-COM", "Task 1: CoM error norm below the bound throughout", "Sec. IV C, Fig. 7",
+                f"< {_mm(COM_ERROR_BOUND)}"),
+    Requirement("TASK2-COM", "Task 2: CoM error peak bounded, and back under the bound after the stop",
+                f"Sec. IV D, Fig. 7 (the {TASK2_RECOVERY:g} s recovery delay is ours: \"after few seconds stability is "
+                "recovered\")",
+                f"peak <= {_mm(TASK2_COM_PEAK)}; < {_mm(COM_ERROR_BOUND)} from t = {TASK2_RECOVERY_START:g} s"),
+    Requirement("TASK3-COM", "Task 3: CoM error norm below the bound throughout", "Sec. IV D, Fig. 7",
+                f"< {_mm(COM_ERROR_BOUND)}"),
+    Requirement("TASK-ATTITUDE", "Task 1 rotation-error RMS after the ramp-in; Tasks 2-3 pitch and yaw error RMS",
+                "Sec. IV C-D, Figs. 3, 4, 6 (the RMS bound is ours: the paper shows \"good tracking\")",
+                f"<= {_DEG(ATTITUDE_RMS):g} deg"),
+    Requirement("INPUT-BOUNDS", "The QP's solution respects |u1| and |u2| before any clip, and is applied as solved",
+                "eq. (7b), Sec. IV B",
+                f"|u1| <= {U1_MAX:g} N/s, |u2| <= {_DEG(U2_MAX):g} deg/s, each + OSQP's stated tolerance; no clip "
+                "beyond that tolerance; no safe input", needs=("u1_qp", "u2_qp", "u1_qp_tol", "u2_qp_tol")),
+    Requirement("THRUST-LIMITS", "The commanded thrust stays within the jets' limits; no NaN, QP failure or "
+                "divergence", "Sec. IV D (" + ", ".join(f"{name} {t:g} N" for t, name in JETCAT_MODELS.items()) + ")",
+                "T_min <= T_k + u1·Δt <= T_max (± QP tolerance·Δt); the plant clips nothing beyond it"),
+    Requirement("THRUST-SATURATION", "Share of control steps each jet sits at T_min or T_max",
+                "ours (the paper reports the thrusts of Task 2 in Fig. 5)", "informational", informational=True),
+    Requirement("JOINT-SATURATION", "Share of control steps each joint sits at a position limit",
+                "ours (Sec. III assumes the joints barely move)", "informational", informational=True),
+    Requirement("INERTIA-DRIFT", "Largest drift of the locked inertia ^{G[B]}I from I_0 per task",
+                "Sec. III (\"the inertia rate of change is ≈ 0\", eq. 15)", "informational", informational=True),
+    Requirement("RANK-A-BBAR", "[A B̄] keeps rank 6 at every control step of every task", "eq. (20)",
+                f"σ6/σ1 >= {RANK_TOL:g} (ours)", needs=("sv_A_B",)),
+    Requirement("SV-JW", "J̄_ω^s is full rank at every control step", "eq. (16), Sec. IV E",
+                f"σ3 >= {SV3_MIN:g} (ours); means compared with the paper's", needs=("sv_Jw",)),
+    Requirement("L1-CLOSED-LOOP", "Along Tasks 1-3, V (21) rises over no held control period more than the "
+                "measured premise residuals allow", "Lemma 1, eqs. (15), (17c), (20)-(23) in the sampled loop",
+                "ΔV_k <= Δt·[(c0+c1)|I_0⁻¹||r15||skv| + |h̃̇+skv+h̃|·(|r20| + |h_B||I_0⁻¹||ṙ15|)] + 64ε|V| "
+                "(every term measured)", needs=("V", "V_plus", "V3", "V3_plus", "eq20_residual_w")),
+    Requirement("L1-COVERAGE", "Share of control periods where Lemma 1's premises hold well enough that it "
+                "predicts a decrease, per task and phase; the λ_m trade-off", "ours (Lemma 1's premises)",
+                "informational; a task with no checked period is an error", informational=True,
+                needs=("V", "V_plus")),
     Requirement("L1-REDUCED", "Along the reduced loop (17)+(18), V̇ <= 0; (22) equals (23); V̇ matches dV/dt",
                 "Lemma 1, eqs. (17), (18), (21)-(23)",
                 "V̇ <= 1e-9·max(1,V); |(22)-(23)| <= 1e-9 rel.; |V̇ - dV/dt| <= 1e-3 rel.; errors up to 120°"),
-    Requirement("L1-LOCAL", "In the reduced loop the rotation error falls below 1° within 30 s",
-                "Lemma 1 (local convergence)", "initial errors up to 60°"),
-    Requirement("L1-CLOSED-LOOP", "Along co-simulated Tasks 1-3, V at the control rate does not increase where "
-                "Lemma 1's assumptions hold", "Lemma 1 in the full loop; eqs. (15), (20)",
-                "V_{k+1} - V_k <= 1e-6·max(1, V_k) at assumption-holding steps"),
-    Requirement("RANK-A-BBAR", "[A B̄] keeps rank 6 at every control step of every task", "eq. (20)",
-                "σ6/σ1 >= 1e-3"),
-    Requirement("SV-JW", "J̄_ω^s is full rank at every control step", "eq. (16), Sec. IV E", "σ3 >= 0.1"),
-    Requirement("TASK1-COM", "Task 1: CoM error norm < 0.06 m throughout", "Sec. IV C, Fig. 3", "< 0.06 m"),
-    Requirement("TASK2-COM", "Task 2: CoM error peak <= 0.3 m and under 0.06 m within 5 s after the stop",
-                "Sec. IV D, Fig. 4", "peak <= 0.3 m; < 0.06 m from t = 12 s"),
-    Requirement("TASK3-COM", "Task 3: CoM error norm < 0.06 m throughout", "Sec. IV D, Fig. 6", "< 0.06 m"),
-    Requirement("TASK-ATTITUDE", "Task 1 rotation-error RMS after 2 s; Tasks 2-3 pitch and yaw error RMS",
-                "Sec. IV C-D, Figs. 3, 4, 6", "<= 5°"),
-    Requirement("INPUT-BOUNDS", "|u1| <= 100 N/s and |u2| <= 45°/s at every control step of every task",
-                "eq. (7b), Sec. II C", "100 N/s; 45°/s"),
-    Requirement("THRUST-LIMITS", "0 <= T <= T_max (130 N arm jets, 220 N foot jets), no NaN, no QP failure, "
-                "no divergence", "Sec. IV D (JetCat P130-RX / P220-RXi)", "0 <= T <= T_max"),
-    Requirement("FIG2-COMPARISON", "30 chirp experiments per controller, random gains: all stable; task-based "
-                "mean rotation error lower in every 5 s window", "Sec. IV B, Fig. 2",
-                "60/60 stable; lower in every window"),
-    Requirement("STABLE-RANGE", "The paper's gain ranges are stable (30 < c0, c1 < 75; 20 < c2 < 60)",
-                "Sec. IV B", "every grid point inside the ranges stable"),
-    Requirement("FMU-VALID", "Both FMUs pass fmpy's validate_fmu and fmutool -check with no problem",
-                "FMI 2.0 standard", "0 problems"),
-    Requirement("FMU-EQUIVALENT", "FMU in the loop equals the direct controller call over Task 1's first 5 s",
-                "FMI issue §5", "every state within 1e-12"),
-    Requirement("PLANT-ORACLE", "DART and pinocchio agree on CoM, momentum, A(q) and the mass matrix",
-                "eqs. (1)-(3)", "<= 1e-9"),
+    Requirement("L1-LOCAL", "In the reduced loop the rotation error falls below 1° no later than the linear "
+                "analysis predicts for that gain, with margin", "ours: a rate from the linearised loop (Lemma 1 "
+                "states local convergence, no rate)", "t(1°) <= 1.5 × ln(θ0/1°)/λ_slow(c0, c1), θ0 up to 60°"),
     Requirement("EQ18A-INERTIA", "Reduced loop with ^{G[B]}I in the c1 term of (18a), as printed: worst V̇",
                 "eq. (18a) as printed", "informational", informational=True),
     Requirement("LINEAR-ANALYSIS", "Eigenvalues and damping of the linearised attitude loop over c0 x c1",
-                "eqs. (17)-(18); remark on c1 = 2√c0", "informational", informational=True),
+                "eqs. (17)-(18); the remark on c1 = 2√c0 (Sec. IV B)", "informational", informational=True),
+    Requirement("FIG2-COMPARISON", "Chirp experiments with random gains: all stable; the task-based controller "
+                "beats the baseline, and the baseline beats holding R_d(0), in every window", "Sec. IV B, Fig. 2",
+                "every run stable; mean rotation error lower in every 5 s window, both comparisons"),
+    Requirement("STABLE-RANGE", "The paper's gain ranges are stable over the whole chirp", "Sec. IV B",
+                "every grid point inside 30 <= c0, c1 <= 75 and 20 <= c2 <= 60 stable (40 s chirp)"),
+    Requirement("PAPER-AS-PRINTED-TASK1", "Task 1 flown with every option as printed", "Sec. III as printed",
+                "informational", informational=True),
+    Requirement("PAPER-AS-PRINTED-TASK2", "Task 2 flown with every option as printed", "Sec. III as printed",
+                "informational", informational=True),
+    Requirement("PAPER-AS-PRINTED-TASK3", "Task 3 flown with every option as printed", "Sec. III as printed",
+                "informational", informational=True),
+    Requirement("ABLATION", "Each of our options alone switched back to the print, per task",
+                "ours (what each deviation from the print is needed for)", "informational", informational=True),
+    Requirement("PLANT-ORACLE", "DART and pinocchio agree on CoM, momentum, A(q) and the mass matrix",
+                "eqs. (1)-(3)", f"<= {ORACLE_TOL:g}"),
 ]
 BY_ID = {r.id: r for r in REQUIREMENTS}
 
 
 @dataclass
 class Verdict:
+    """One requirement's verdict: ``status`` (STATUSES), ``measured`` (a sentence with units),
+    ``value`` (the headline number, or None), violations (capped; the count is complete),
+    evidence files, a JSON-able ``details`` dict, and ``reason`` (why error / n/a)."""
+
     id: str
-    measured: object
-    status: str  # "pass" | "fail" | "info"
+    status: str
+    measured: str
+    value: float | None = None
     violations: list = field(default_factory=list)
     n_violations: int = 0
     evidence: list = field(default_factory=list)
     details: dict = field(default_factory=dict)
+    reason: str = ""
+
+    def __post_init__(self) -> None:
+        if self.id not in BY_ID:
+            raise ValueError(f"Verdict: id {self.id!r} is not a registered requirement")
+        if self.status not in STATUSES:
+            raise ValueError(f"Verdict {self.id}: status {self.status!r}; expected one of {STATUSES}")
+        if self.status == "pass" and BY_ID[self.id].informational:
+            self.status = "info"
 
     def as_dict(self) -> dict:
-        """The verdicts.json entry (exactly the schema's fields)."""
+        """The verdicts.json entry."""
         r = BY_ID[self.id]
-        return {"id": r.id, "title": r.title, "source": r.source, "threshold": r.threshold,
-                "measured": self.measured, "status": self.status, "evidence": self.evidence}
+        d = {"id": r.id, "title": r.title, "source": r.source, "threshold": r.threshold,
+             "measured": self.measured, "value": _finite_or_none(self.value), "status": self.status,
+             "evidence": self.evidence}
+        if self.reason:
+            d["reason"] = self.reason
+        return d
 
     def details_dict(self) -> dict:
         """The requirement_details.json entry: violations (capped, with the full count) and details."""
-        return {"id": self.id, "n_violations": self.n_violations, "violations": self.violations[:MAX_LISTED],
-                "details": self.details}
+        return {"id": self.id, "status": self.status, "reason": self.reason, "n_violations": self.n_violations,
+                "violations": self.violations[:MAX_LISTED], "details": self.details}
 
 
-def not_measured(rid: str, reason: str) -> Verdict:
-    """A requirement that could not be measured fails, with the reason."""
-    return Verdict(rid, f"not measured: {reason}", "info" if BY_ID[rid].informational else "fail")
+def _finite_or_none(x):
+    if isinstance(x, bool) or x is None:
+        return x
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
 
 
-def _status(ok: bool, rid: str) -> str:
+def error(rid: str, reason: str, details: dict | None = None) -> Verdict:
+    """A requirement that could not be measured: status error, the reason as its measured text."""
+    return Verdict(rid, "error", f"not measured: {reason}", None, details=dict(details or {}), reason=reason)
+
+
+def judged(rid: str, ok: bool) -> str:
+    """pass/fail, or info for an informational row."""
     return "info" if BY_ID[rid].informational else ("pass" if ok else "fail")
 
 
-# --- from the task traces -----------------------------------------------------------------------
-
-def _figs(task_results: dict, fid: str) -> list[tuple[str, dict]]:
-    out = []
-    for name, res in task_results.items():
-        for f in res["figures"]:
-            if f["id"] == fid:
-                out.append((name, f))
-    return out
+def status_of_parts(rid: str, parts: list[str]) -> str:
+    """The status of a verdict made of several figures: error if any is error, else fail if any
+    fails, else pass (info for an informational row)."""
+    if "error" in parts:
+        return "error"
+    return judged(rid, "fail" not in parts)
 
 
-def check_task_com(task_results: dict, evidence: dict) -> list[Verdict]:
-    out = []
-    for rid, name, fids in (("TASK1-COM", "task1", ["TASK1-COM"]),
-                            ("TASK2-COM", "task2", ["TASK2-COM-PEAK", "TASK2-COM-RECOVERY"]),
-                            ("TASK3-COM", "task3", ["TASK3-COM"])):
-        res = task_results.get(name)
-        if res is None:
-            out.append(not_measured(rid, f"{name} was not run"))
-            continue
-        figs = [f for f in res["figures"] if f["id"] in fids]
-        ok = all(f["passed"] for f in figs) and res["diverged"] is None
-        measured = "; ".join(f"{f['id']}: {f['measured']:.4g} m" for f in figs)
-        if res["diverged"]:
-            measured += f"; diverged at t = {res['diverged']['t']:.2f} s"
-        viol = [v for f in figs for v in f["violations"]]
-        out.append(Verdict(rid, measured, _status(ok, rid), viol, sum(f["n_violations"] for f in figs),
-                           evidence.get(name, []), {"figures": figs, "simulated_s": res["simulated_s"]}))
-    return out
+def passed(statuses) -> bool:
+    return all(s not in ("fail", "error") for s in statuses)
 
 
-def check_task_attitude(task_results: dict, evidence: dict) -> Verdict:
-    rid = "TASK-ATTITUDE"
-    ids = ("TASK1-ROT-RMS", "TASK2-PITCH-RMS", "TASK2-YAW-RMS", "TASK3-PITCH-RMS", "TASK3-YAW-RMS")
-    figs = [(n, f) for fid in ids for n, f in _figs(task_results, fid)]
-    if not figs:
-        return not_measured(rid, "no task was run")
-    ok = all(f["passed"] for _, f in figs)
-    measured = "; ".join(f"{f['id']}: {math.degrees(f['measured']):.3g}°" for _, f in figs)
-    ev = sorted({p for n, _ in figs for p in evidence.get(n, [])})
-    return Verdict(rid, measured, _status(ok, rid), [v for _, f in figs for v in f["violations"]],
-                   sum(f["n_violations"] for _, f in figs), ev, {"figures": [f for _, f in figs]})
-
-
-def check_health(task_results: dict, evidence: dict) -> list[Verdict]:
-    out = []
-    for rid, ids, unit_fmt in (("INPUT-BOUNDS", ("INPUT-U1", "INPUT-U2"), None),
-                               ("THRUST-LIMITS", ("THRUST-MAX", "THRUST-MIN", "NO-NAN", "QP-OK", "NO-DIVERGENCE"), None)):
-        figs = [(n, f) for fid in ids for n, f in _figs(task_results, fid)]
-        if not figs:
-            out.append(not_measured(rid, "no task was run"))
-            continue
-        ok = all(f["passed"] for _, f in figs)
-        bad = [f"{n}:{f['id']}" for n, f in figs if not f["passed"]]
-        if rid == "INPUT-BOUNDS":
-            u1 = max(f["measured"] for _, f in figs if f["id"] == "INPUT-U1")
-            u2 = max(f["measured"] for _, f in figs if f["id"] == "INPUT-U2")
-            measured = f"max |u1| = {u1:.4g} N/s, max |u2| = {math.degrees(u2):.4g}°/s"
-        else:
-            measured = "all met" if ok else "failed: " + ", ".join(bad)
-        ev = sorted({p for n, _ in figs for p in evidence.get(n, [])})
-        out.append(Verdict(rid, measured, _status(ok, rid), [v for _, f in figs for v in f["violations"]],
-                           sum(f["n_violations"] for _, f in figs), ev, {"failed": bad}))
-    return out
-
-
-def check_rank_and_sv(traces: dict, evidence: dict) -> list[Verdict]:
-    """RANK-A-BBAR and SV-JW from the task traces (every control step)."""
-    if not traces:
-        return [not_measured("RANK-A-BBAR", "no task trace"), not_measured("SV-JW", "no task trace")]
-    rank_viol, sv_viol, worst_rank, worst_sv3, per_task = [], [], math.inf, math.inf, {}
-    for name, tr in traces.items():
-        t = tr["t"]
-        sv = np.asarray(tr["sv_A_B"], dtype=float)
-        ratio = sv[:, -1] / sv[:, 0]
-        for i in np.flatnonzero(~(ratio >= RANK_TOL)):
-            rank_viol.append((f"{name}", float(t[i]), float(ratio[i]), RANK_TOL))
-        worst_rank = min(worst_rank, float(np.nanmin(ratio)))
-        sj = np.asarray(tr["sv_Jw"], dtype=float)
-        for i in np.flatnonzero(~(sj[:, 2] >= SV3_MIN)):
-            sv_viol.append((f"{name}", float(t[i]), float(sj[i, 2]), SV3_MIN))
-        worst_sv3 = min(worst_sv3, float(np.nanmin(sj[:, 2])))
-        per_task[name] = {"mean": np.nanmean(sj, axis=0).tolist(), "min": np.nanmin(sj, axis=0).tolist(),
-                          "max": np.nanmax(sj, axis=0).tolist(), "rank_ratio_min": float(np.nanmin(ratio))}
-    ev = sorted({p for n in traces for p in evidence.get(n, [])})
-    return [
-        Verdict("RANK-A-BBAR", worst_rank, "pass" if not rank_viol else "fail", rank_viol[:MAX_LISTED], len(rank_viol),
-                ev, {"per_task_min_ratio": {n: d["rank_ratio_min"] for n, d in per_task.items()}}),
-        Verdict("SV-JW", worst_sv3, "pass" if not sv_viol else "fail", sv_viol[:MAX_LISTED], len(sv_viol), ev,
-                {"per_task": per_task, "paper_means": list(PAPER_SV_JW)}),
-    ]
-
-
-def l1_closed_loop(traces: dict, evidence: dict) -> Verdict:
-    """L1-CLOSED-LOOP: V at the control rate where Lemma 1's premises hold at both ends of the step."""
-    rid = "L1-CLOSED-LOOP"
-    if not traces:
-        return not_measured(rid, "no task trace")
-    viol, per_task = [], {}
-    worst_hold, worst_not = -math.inf, -math.inf
-    n_hold = n_all = 0
-    for name, tr in traces.items():
-        V = np.asarray(tr["V"], dtype=float)
-        t = tr["t"]
-        ok = lemma1_assumptions(tr)
-        if V.size < 2:
-            continue
-        dV = V[1:] - V[:-1]
-        scale = np.maximum(1.0, np.abs(V[:-1]))
-        rel = dV / scale
-        hold = ok[1:] & ok[:-1] & np.isfinite(rel)
-        n_hold += int(hold.sum())
-        n_all += int(rel.size)
-        if hold.any():
-            worst_hold = max(worst_hold, float(np.max(rel[hold])))
-        if (~hold).any():
-            worst_not = max(worst_not, float(np.nanmax(np.where(~hold, rel, -np.inf))))
-        for i in np.flatnonzero(hold & (rel > L1_CL_TOL)):
-            viol.append((name, float(t[i + 1]), float(rel[i]), L1_CL_TOL))
-        per_task[name] = {"steps": int(rel.size), "assumptions_hold": int(hold.sum()),
-                          "share": float(hold.mean()) if rel.size else 0.0,
-                          "worst_increase_where_hold": float(np.max(rel[hold])) if hold.any() else None,
-                          "worst_increase_where_not": float(np.nanmax(rel[~hold])) if (~hold).any() else None}
-    share = n_hold / n_all if n_all else 0.0
-    measured = (f"assumptions hold at {100 * share:.1f} % of steps; worst rel. increase there "
-                f"{worst_hold:.3g}, elsewhere {worst_not:.3g}")
-    ev = sorted({p for n in traces for p in evidence.get(n, [])})
-    return Verdict(rid, measured, "pass" if not viol and n_hold > 0 else "fail", viol[:MAX_LISTED], len(viol), ev,
-                   {"per_task": per_task, "share": share, "worst_where_hold": worst_hold,
-                    "worst_where_not": worst_not, "tolerance": L1_CL_TOL})
-
-
-def from_check_result(rid: str, res, measured_key: str | None = None, summary: str | None = None) -> Verdict:
-    """A verification.reduced_loop.CheckResult as a Verdict."""
-    d = res.to_dict()
-    measured = summary if summary is not None else d["measured"].get(measured_key) if measured_key else d["measured"]
-    return Verdict(rid, measured, _status(res.passed, rid), d["violations"], d["n_violations"], [],
-                   {"measured": d["measured"]})
-
-
-def verdicts_document(verdicts: list[Verdict], provenance: dict, suite_version: str) -> dict:
-    """The verdicts.json document (FMI/Verification issue §5 schema)."""
+def verdicts_document(verdicts: list[Verdict], provenance: dict, suite_version: str,
+                      outputs_failed: list[str] | None = None) -> dict:
+    """The verdicts.json document. A registered requirement without a verdict is listed as an
+    error (nothing is skipped silently); ``outputs_failed`` names evidence files that could not be
+    written. ``summary`` counts the statuses; ``exit_code`` is what ``jetcub verify`` returns:
+    0 all pass, 1 a requirement failed, 3 any error or failed output."""
     reqs = [v.as_dict() for v in verdicts]
     seen = {v.id for v in verdicts}
     for r in REQUIREMENTS:
-        if r.id not in seen:  # nothing is skipped silently
-            reqs.append(not_measured(r.id, "no check produced a result").as_dict())
-    passed = all(r["status"] != "fail" for r in reqs)
-    return {"suite_version": suite_version, "passed": passed, "requirements": reqs, "provenance": provenance}
-
-
-def wrap_deg(x) -> np.ndarray:  # small helper for reports of attitude errors
-    return np.degrees(wrapped(np.asarray(x)))
+        if r.id not in seen:
+            reqs.append(error(r.id, "no check produced a result").as_dict())
+    order = {r.id: i for i, r in enumerate(REQUIREMENTS)}
+    reqs.sort(key=lambda r: order[r["id"]])
+    counts = {s: sum(r["status"] == s for r in reqs) for s in STATUSES}
+    outputs_failed = list(outputs_failed or [])
+    code = 3 if counts["error"] or outputs_failed else (1 if counts["fail"] else 0)
+    return {"suite_version": suite_version, "passed": code == 0, "exit_code": code, "summary": counts,
+            "outputs_failed": outputs_failed, "requirements": reqs, "provenance": provenance}

@@ -1,14 +1,20 @@
-"""The paper's scenarios and the figures each must reach (Controllers issue §8, paper Sec. IV).
+"""The paper's scenarios and the figures each run must reach (paper Sec. IV).
 
-Every check returns a :class:`Figure`: the measured value, the bound, and the violations (time,
-value, bound) — so a failure already says where and by how much. Figures are computed from the
-Trace only (the run they report).
+Every check returns a :class:`Figure`: the measured value, the bound, the violations (time,
+value, bound) and a status — ``pass``, ``fail`` or ``error`` (could not be measured: the window
+it judges was not simulated, or the Trace lacks the rows it reads). Figures are computed from
+the Trace only (the run they report).
 
-- Task 1 (Sec. IV C): CoM error norm < 0.06 m throughout; rotation-error RMS <= 5° after 2 s.
-- Task 2 (Sec. IV D): CoM error peak <= 0.3 m; back under 0.06 m within 5 s after the stop ends
-  (stop from t = 2 s to 7 s, so from t = 12 s on); pitch and yaw error RMS <= 5°.
-- Task 3 (Sec. IV D): CoM error < 0.06 m throughout; pitch and yaw error RMS <= 5°.
-- Always: |u1| <= 100 N/s, |u2| <= 45°/s, 0 <= T <= T_max, no NaN, no QP failure, no divergence.
+- Task 1 (Sec. IV C, Fig. 7): CoM error norm < 0.06 m throughout; rotation-error RMS <= 5° after
+  t = 2 s (the 5° bound and the 2 s ramp-in are ours: the paper shows the tracking in Fig. 3).
+- Task 2 (Sec. IV D, Fig. 7): CoM error peak <= 0.3 m; back under 0.06 m within 5 s after the
+  stop ends (ours: "after few seconds stability is recovered"), i.e. from t = 12 s on; pitch and
+  yaw error RMS <= 5° (Fig. 4).
+- Task 3 (Sec. IV D, Fig. 7): CoM error < 0.06 m throughout; pitch and yaw RMS <= 5° (Fig. 6).
+- Every run (:func:`run_health`): the QP's own solution within the paper's bounds (7b) up to
+  OSQP's tolerance, applied as solved (no clip beyond that tolerance, no safe input), the
+  commanded thrust inside [T_min, T_max] of the PLANT's jets and the plant clipping nothing
+  beyond the QP's tolerance, no NaN, no QP failure, no divergence.
 """
 
 from __future__ import annotations
@@ -18,23 +24,27 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.references import MANOEUVRE_START
+from controller.paper import COM_ERROR_BOUND, MANOEUVRE_DURATION, TASK2_COM_PEAK, U1_MAX, U2_MAX
+from controller.references import MANOEUVRE_START, RAMP_DURATION, REFERENCES
 
-#: full-length durations [s] (Controllers issue §6)
-DURATIONS = {"hover": 3.0, "task1": 20.0, "task2": 18.0, "task3": 12.0, "chirp": 40.0}
+#: full-length durations [s]: each reference's own (controller.references)
+DURATIONS = {name: float(cls.duration) for name, cls in REFERENCES.items()}
 SCENARIOS = tuple(DURATIONS)
-COM_BOUND = 0.06  # [m]
-TASK2_PEAK = 0.3  # [m]
-TASK2_RECOVERY = 5.0  # [s] after the stop ends
-STOP_DURATION = 5.0  # [s] (task2's stop, task3's turn)
+#: ours: the attitude-tracking bound of Figs. 3, 4, 6 (the paper shows "good tracking", no number)
 ATTITUDE_RMS = math.radians(5.0)  # [rad]
-ATTITUDE_SETTLE = 2.0  # [s] task1's rotation RMS is taken after this
+#: ours: Task 1's rotation RMS is taken after the start-up ramp
+ATTITUDE_SETTLE = RAMP_DURATION  # [s]
+#: ours: Task 2 is back under the bound this long after the stop ends ("after few seconds")
+TASK2_RECOVERY = 5.0  # [s]
+TASK2_RECOVERY_START = MANOEUVRE_START + MANOEUVRE_DURATION + TASK2_RECOVERY  # [s] = 12 s
 MAX_VIOLATIONS = 20  # violations listed per figure (the count is always complete)
+STATUSES = ("pass", "fail", "error")
 
 
 @dataclass
 class Figure:
-    """One figure of a run: id, statement, measured value, bound, unit, violations (t, value, bound)."""
+    """One figure of a run: id, statement, measured value, bound, unit, violations (t, value,
+    bound), status (pass / fail / error) and, for error or an unusual fail, the reason."""
 
     id: str
     statement: str
@@ -43,39 +53,66 @@ class Figure:
     unit: str
     violations: list = field(default_factory=list)
     n_violations: int = 0
+    status: str = ""
+    reason: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.status:
+            self.status = "pass" if self.n_violations == 0 and math.isfinite(self.measured) else "fail"
+        if self.status not in STATUSES:
+            raise ValueError(f"Figure {self.id}: status {self.status!r}; expected one of {STATUSES}")
 
     @property
     def passed(self) -> bool:
-        return self.n_violations == 0 and math.isfinite(self.measured)
+        return self.status == "pass"
 
     def as_dict(self) -> dict:
         return {"id": self.id, "statement": self.statement, "measured": self.measured, "bound": self.bound,
-                "unit": self.unit, "passed": self.passed, "n_violations": self.n_violations,
-                "violations": self.violations}
+                "unit": self.unit, "passed": self.passed, "status": self.status, "reason": self.reason,
+                "n_violations": self.n_violations, "violations": self.violations}
 
 
-def _violations(t: np.ndarray, value: np.ndarray, bad: np.ndarray, bound: float) -> tuple[list, int]:
+def error_figure(fid: str, statement: str, bound: float, unit: str, reason: str) -> Figure:
+    return Figure(fid, statement, math.nan, bound, unit, [], 0, "error", reason)
+
+
+def _violations(t: np.ndarray, value: np.ndarray, bad: np.ndarray, bound) -> tuple[list, int]:
     idx = np.flatnonzero(bad)
-    return [(float(t[i]), float(value[i]), bound) for i in idx[:MAX_VIOLATIONS]], int(idx.size)
+    b = np.broadcast_to(np.asarray(bound, dtype=float), np.shape(value))
+    return [(float(t[i]), float(value[i]), float(b[i])) for i in idx[:MAX_VIOLATIONS]], int(idx.size)
 
 
-def _max_figure(fid, statement, t, value, bound, unit, strict=True) -> Figure:
+def _empty_window(fid, statement, bound, unit, trace, t0: float) -> Figure:
+    """A figure whose window [t0, ...) holds no sample: a fail if the run diverged before it,
+    else error (not simulated)."""
+    t = trace["t"]
+    end = float(t[-1]) if len(t) else 0.0
+    div = trace.meta.get("diverged")
+    if div is not None:
+        return Figure(fid, statement, math.nan, bound, unit, [(end, math.nan, bound)], 1, "fail",
+                      f"the run diverged at t = {div['t']:.2f} s, before the window from t = {t0:g} s")
+    return error_figure(fid, statement, bound, unit, f"window from t = {t0:g} s not simulated: the run ends at "
+                        f"t = {end:.2f} s")
+
+
+def max_figure(fid, statement, t, value, bound, unit, strict=True, trace=None, t0: float = 0.0) -> Figure:
+    """max over the window of ``value`` against ``bound`` (value < bound, or <= if not strict)."""
     value = np.asarray(value, dtype=float)
-    if value.size == 0:  # a short run that ends before the window starts
-        return Figure(fid, statement + " (window empty: run too short)", 0.0, bound, unit, [], 0)
+    if value.size == 0:
+        return _empty_window(fid, statement, bound, unit, trace, t0)
     bad = ~np.isfinite(value) | ((value >= bound) if strict else (value > bound))
     v, n = _violations(t, value, bad, bound)
-    measured = float(np.max(value)) if value.size and np.all(np.isfinite(value)) else math.nan
+    measured = float(np.max(value)) if np.all(np.isfinite(value)) else math.nan
     return Figure(fid, statement, measured, bound, unit, v, n)
 
 
-def _rms_figure(fid, statement, t, err, bound, unit) -> Figure:
+def rms_figure(fid, statement, t, err, bound, unit, trace=None, t0: float = 0.0) -> Figure:
     err = np.asarray(err, dtype=float)
-    if err.size == 0:  # a short run that ends before the window starts
-        return Figure(fid, statement + " (window empty: run too short)", 0.0, bound, unit, [], 0)
+    if err.size == 0:
+        return _empty_window(fid, statement, bound, unit, trace, t0)
     rms = float(np.sqrt(np.mean(err**2)))
     n = 0 if math.isfinite(rms) and rms <= bound else 1
-    v = [] if n == 0 else [(float(t[-1]) if len(t) else math.nan, rms, bound)]
+    v = [] if n == 0 else [(float(t[-1]), rms, bound)]
     return Figure(fid, statement, rms, bound, unit, v, n)
 
 
@@ -84,20 +121,107 @@ def wrapped(a: np.ndarray) -> np.ndarray:
     return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
 
 
+def _rows(trace, *names) -> list[str]:
+    return [n for n in names if n not in trace.rows]
+
+
+def _input_figures(trace) -> list[Figure]:
+    """INPUT-U1, INPUT-U2 (the QP's solution before any clip against the paper's bounds (7b) plus
+    OSQP's tolerance), INPUT-CLIP (the applied command = the QP's solution, up to that tolerance)
+    and INPUT-SAFE (no step fell back to the safe input)."""
+    t = trace["t"]
+    out = []
+    need = _rows(trace, "u1_qp", "u2_qp", "u1_qp_tol", "u2_qp_tol", "u1", "u2", "qp_status")
+    specs = (("INPUT-U1", "u1", U1_MAX, "N/s", "|u1| of the QP's solution <= 100 N/s + OSQP's tolerance (7b)"),
+             ("INPUT-U2", "u2", U2_MAX, "rad/s", "|u2| of the QP's solution <= 45 deg/s + OSQP's tolerance (7b)"))
+    if need:
+        reason = f"the Trace has no rows {need} (the QP's solution before the clip)"
+        out += [error_figure(fid, st, b, unit, reason) for fid, _, b, unit, st in specs]
+        out += [error_figure("INPUT-CLIP", "applied command = the QP's solution", 0.0, "steps", reason),
+                error_figure("INPUT-SAFE", "no safe input", 0.0, "steps", reason)]
+        return out
+    solved = np.asarray(trace["qp_status"]) == 0
+    clip_bad = np.zeros(len(t), dtype=bool)
+    clip_size = np.zeros(len(t))
+    for fid, key, bound, unit, statement in specs:
+        q = np.abs(np.asarray(trace[f"{key}_qp"], dtype=float))
+        tol = np.asarray(trace[f"{key}_qp_tol"], dtype=float)
+        excess = np.where(solved[:, None], q - bound - tol, -np.inf)
+        worst = excess.max(axis=1)
+        bad = worst > 0
+        v, n = _violations(t, q.max(axis=1), bad, bound + tol.max(axis=1, initial=0.0))
+        measured = float(np.max(np.where(solved[:, None], q, -np.inf))) if solved.any() else math.nan
+        if not solved.any():  # a QP that never solves fails (INPUT-SAFE lists the steps), never passes
+            v, n = [(float(t[0]), math.nan, bound)], 1
+        out.append(Figure(fid, statement, measured, bound, unit, v, n, "fail" if not solved.any() else "",
+                          "" if solved.any() else "no step has a QP solution: every step applied the safe input"))
+        d = np.where(solved[:, None], np.abs(np.asarray(trace[key], dtype=float) - np.asarray(trace[f"{key}_qp"],
+                                                                                              dtype=float)) - tol, 0.0)
+        clip_bad |= d.max(axis=1) > 0
+        clip_size = np.maximum(clip_size, d.max(axis=1))
+    v, n = _violations(t, clip_size, clip_bad, 0.0)
+    out.append(Figure("INPUT-CLIP", "the applied command equals the QP's solution within OSQP's tolerance (no clip "
+                      "beyond it)", float(n), 0.0, "steps", v, n))
+    v, n = _violations(t, (~solved).astype(float), ~solved, 0.0)
+    out.append(Figure("INPUT-SAFE", "no step applied the safe input (the QP solved)", float(n), 0.0, "steps", v, n))
+    return out
+
+
+def _thrust_figures(trace) -> list[Figure]:
+    """THRUST-MAX, THRUST-MIN: the commanded thrust at the end of each hold, T_k + u1_k·Δt, inside
+    the PLANT's [T_min, T_max] up to the QP's tolerance·Δt; PLANT-CLIP: the plant's own clip
+    events (thrust clamp, rate limit, joint limits) no larger than that tolerance."""
+    t, meta = trace["t"], trace.meta
+    T_max = np.asarray(meta.get("plant_T_max", meta["T_max"]), dtype=float)
+    T_min = np.asarray(meta.get("plant_T_min", meta["T_min"]), dtype=float)
+    h = float(meta["period_s"])
+    T, u1 = np.asarray(trace["T"], dtype=float), np.asarray(trace["u1"], dtype=float)
+    tol = np.asarray(trace["u1_qp_tol"], dtype=float) * h if "u1_qp_tol" in trace.rows else np.zeros_like(T)
+    tol = np.nan_to_num(tol, nan=0.0)
+    T_cmd = T + u1 * h
+    out = []
+    for fid, over, statement in (
+            ("THRUST-MAX", T_cmd - T_max, "commanded thrust T_k + u1·Δt <= T_max of the plant's jet (+ QP tolerance)"),
+            ("THRUST-MIN", T_min - T_cmd, "commanded thrust T_k + u1·Δt >= T_min of the plant's jet (− QP tolerance)")):
+        ex = over - tol
+        bad = ~np.isfinite(ex).all(axis=1) | (ex.max(axis=1) > 0)
+        v, n = _violations(t, over.max(axis=1), bad, tol.max(axis=1))
+        out.append(Figure(fid, statement, float(np.max(over)) if np.all(np.isfinite(over)) else math.nan, 0.0, "N",
+                          v, n))
+    need = _rows(trace, "plant_thrust_clips", "plant_thrust_clip_max", "plant_joint_clips", "plant_joint_clip_max",
+                 "plant_rate_saturations")
+    statement = "the plant clips no thrust, thrust rate or joint command beyond the QP's tolerance"
+    if need:
+        out.append(error_figure("PLANT-CLIP", statement, 0.0, "N", f"the Trace has no rows {need} (the plant's clip "
+                                "counters)"))
+        return out
+    thrust_clip = np.asarray(trace["plant_thrust_clip_max"], dtype=float).max(axis=1)
+    joint_clip = np.asarray(trace["plant_joint_clip_max"], dtype=float).max(axis=1)
+    rate = np.asarray(trace["plant_rate_saturations"], dtype=float)
+    tol_run = float(np.max(tol, initial=0.0))
+    u2_tol = float(np.nanmax(np.asarray(trace["u2_qp_tol"], dtype=float), initial=0.0)) if "u2_qp_tol" in trace.rows \
+        else 0.0
+    # the counters are cumulative: a row is a violation where a counter first exceeds the tolerance
+    bad = (thrust_clip > tol_run) | (joint_clip > u2_tol) | (rate > 0)
+    first = bad & ~np.concatenate([[False], bad[:-1]])
+    v, _ = _violations(t, thrust_clip, first, tol_run)
+    n_events = int(np.asarray(trace["plant_thrust_clips"])[-1].sum() + np.asarray(trace["plant_joint_clips"])[-1].sum()
+                   + rate[-1])
+    out.append(Figure("PLANT-CLIP", statement + f" ({n_events} clip events in all, largest thrust clip "
+                      f"{thrust_clip[-1]:.3g} N, joint {joint_clip[-1]:.3g} rad/s, rate limit {int(rate[-1])} steps)",
+                      float(thrust_clip[-1]), tol_run, "N", v, int(bad[-1])))
+    return out
+
+
 def run_health(trace) -> list[Figure]:
-    """Figures every run must meet: bounds, thrust limits, finiteness, QP, divergence, full length."""
+    """Figures every run must meet: inputs, thrust limits, finiteness, QP, divergence, full length."""
     t = trace["t"]
     meta = trace.meta
-    u1_max, u2_max = meta["u1_max"], meta["u2_max"]
-    T_max, T_min = np.array(meta["T_max"]), np.array(meta["T_min"])
-    out = [
-        _max_figure("INPUT-U1", "|u1| <= u1_max (7b)", t, np.abs(trace["u1"]).max(axis=1), u1_max * (1 + 1e-9), "N/s", False),
-        _max_figure("INPUT-U2", "|u2| <= u2_max (7b)", t, np.abs(trace["u2"]).max(axis=1), u2_max * (1 + 1e-9), "rad/s", False),
-        _max_figure("THRUST-MAX", "T <= T_max per jet", t, (trace["T"] - T_max).max(axis=1), 1e-9, "N", False),
-        _max_figure("THRUST-MIN", "T >= T_min per jet", t, (T_min - trace["T"]).max(axis=1), 1e-9, "N", False),
-    ]
-    finite = np.array([all(np.all(np.isfinite(np.asarray(trace[k][i], dtype=float)))
-                           for k in ("I_p_B", "I_R_B", "T", "u1", "u2", "s")) for i in range(len(t))])
+    out = _input_figures(trace) + _thrust_figures(trace)
+    finite = np.ones(len(t), dtype=bool)
+    for k in ("I_p_B", "I_R_B", "T", "u1", "u2", "s"):
+        x = np.asarray(trace[k], dtype=float).reshape(len(t), -1)
+        finite &= np.all(np.isfinite(x), axis=1)
     v, n = _violations(t, (~finite).astype(float), ~finite, 0.0)
     out.append(Figure("NO-NAN", "state and inputs finite at every control step", float(n), 0.0, "steps", v, n))
     qp = np.asarray(trace["qp_status"])
@@ -121,38 +245,23 @@ def scenario_figures(trace) -> list[Figure]:
     att = wrapped(trace["rpy"] - trace["rpy_ref"])
     figs: list[Figure] = []
     if name in ("task1", "hover", "chirp"):
-        figs.append(_max_figure(f"{name.upper()}-COM", "CoM error norm < 0.06 m throughout", t, com, COM_BOUND, "m"))
+        figs.append(max_figure(f"{name.upper()}-COM", "CoM error norm < 0.06 m throughout", t, com, COM_ERROR_BOUND,
+                               "m", trace=trace))
         settle = 0.0 if name == "hover" else ATTITUDE_SETTLE
         m = t >= settle
-        figs.append(_rms_figure(f"{name.upper()}-ROT-RMS", f"rotation-error norm RMS <= 5 deg after t = {settle:g} s",
-                                t[m], trace["rot_error"][m], ATTITUDE_RMS, "rad"))
+        figs.append(rms_figure(f"{name.upper()}-ROT-RMS", f"rotation-error norm RMS <= 5 deg after t = {settle:g} s",
+                               t[m], trace["rot_error"][m], ATTITUDE_RMS, "rad", trace, settle))
     elif name == "task2":
-        figs.append(_max_figure("TASK2-COM-PEAK", "CoM error peak <= 0.3 m", t, com, TASK2_PEAK, "m", False))
-        t_back = MANOEUVRE_START + STOP_DURATION + TASK2_RECOVERY
+        figs.append(max_figure("TASK2-COM-PEAK", "CoM error peak <= 0.3 m", t, com, TASK2_COM_PEAK, "m", False, trace))
+        t_back = TASK2_RECOVERY_START
         m = t >= t_back
-        figs.append(_max_figure("TASK2-COM-RECOVERY", f"CoM error < 0.06 m from t = {t_back:g} s (5 s after the stop)",
-                                t[m], com[m], COM_BOUND, "m"))
-        figs.append(_rms_figure("TASK2-PITCH-RMS", "pitch error RMS <= 5 deg", t, att[:, 1], ATTITUDE_RMS, "rad"))
-        figs.append(_rms_figure("TASK2-YAW-RMS", "yaw error RMS <= 5 deg", t, att[:, 2], ATTITUDE_RMS, "rad"))
+        figs.append(max_figure("TASK2-COM-RECOVERY", f"CoM error < 0.06 m from t = {t_back:g} s (5 s after the stop)",
+                               t[m], com[m], COM_ERROR_BOUND, "m", True, trace, t_back))
+        figs.append(rms_figure("TASK2-PITCH-RMS", "pitch error RMS <= 5 deg", t, att[:, 1], ATTITUDE_RMS, "rad", trace))
+        figs.append(rms_figure("TASK2-YAW-RMS", "yaw error RMS <= 5 deg", t, att[:, 2], ATTITUDE_RMS, "rad", trace))
     elif name == "task3":
-        figs.append(_max_figure("TASK3-COM", "CoM error norm < 0.06 m throughout", t, com, COM_BOUND, "m"))
-        figs.append(_rms_figure("TASK3-PITCH-RMS", "pitch error RMS <= 5 deg", t, att[:, 1], ATTITUDE_RMS, "rad"))
-        figs.append(_rms_figure("TASK3-YAW-RMS", "yaw error RMS <= 5 deg", t, att[:, 2], ATTITUDE_RMS, "rad"))
+        figs.append(max_figure("TASK3-COM", "CoM error norm < 0.06 m throughout", t, com, COM_ERROR_BOUND, "m",
+                               trace=trace))
+        figs.append(rms_figure("TASK3-PITCH-RMS", "pitch error RMS <= 5 deg", t, att[:, 1], ATTITUDE_RMS, "rad", trace))
+        figs.append(rms_figure("TASK3-YAW-RMS", "yaw error RMS <= 5 deg", t, att[:, 2], ATTITUDE_RMS, "rad", trace))
     return figs + run_health(trace)
-
-
-#: stated tolerances for Lemma 1's premises in the closed loop: |(20) residual| [N, N m/s]
-#: (the QP trades the task against its regularisation, so it is never exactly 0) and |(15)
-#: residual| |^{G[B]}h_ω − I_0 ^Bω_B| [kg m²/s]
-EQ20_TOL = 0.05
-EQ15_TOL = 0.01
-
-
-def lemma1_assumptions(trace, eq20_tol: float = EQ20_TOL, eq15_tol: float = EQ15_TOL) -> np.ndarray:
-    """Per control step: do Lemma 1's premises hold? QP solved, no QP bound active (nonzero
-    dual), (20) residual <= eq20_tol and (15) residual <= eq15_tol."""
-    ok = np.asarray(trace["qp_status"]) == 0
-    ok &= ~np.asarray(trace["bounds_active"], dtype=bool)
-    ok &= np.asarray(trace["residual"]) <= eq20_tol
-    ok &= np.asarray(trace["eq15_residual"]) <= eq15_tol
-    return ok

@@ -2,15 +2,23 @@
 
 Output directory layout (every file written to a temporary name and renamed):
 
-  verdicts.json       the verdicts (schema: Verification issue §5; reports/schema.py)
+  verdicts.json       the verdicts (reports/verdicts.py), with ``summary`` counts and ``exit_code``
   requirement_details.json  per requirement: violations (time, value, bound) and the measured details
   results.json        the bundle the report renders (traces, Fig. 2, stable range, exploration, FMUs)
-  traces/<task>.npz   the full Trace of each task (evidence of TASK*, RANK, SV, L1-CLOSED-LOOP)
-  <task>.mcap         one Foxglove MCAP per task run (reports/mcap_writer.py)
+  campaign.json       every run's summary
+  traces/<task>.npz   the full Trace of each task
+  <task>.mcap         one Foxglove MCAP per task run (reports/mcap_writer.py), /verdicts included
   report.html         the self-contained report (reports/html.py)
   junit.xml           the requirements as JUnit test cases (with --junit)
+  verify.log          written when the run stopped on an exception: its traceback
 
-Exit code (CLI): 0 every requirement passes, 1 one fails, 2 usage/configuration error.
+Every stage is guarded: a check that raises gives its requirements status ``error`` (with the
+exception as the reason), an evidence file that cannot be written is listed in
+``outputs_failed``, and an exception outside any stage still leaves verdicts.json with
+everything measured so far (the rest ``error``) before it propagates.
+
+Exit code (CLI): 0 every requirement passes, 1 one fails, 2 usage/configuration error,
+3 any ``error`` or an output that could not be written.
 """
 
 from __future__ import annotations
@@ -28,22 +36,31 @@ from pathlib import Path
 
 import numpy as np
 
-from .campaign import fig2_summary, plan, run_jobs, stable_summary
-from .requirements import (REQUIREMENTS, Verdict, check_health, check_rank_and_sv, check_task_attitude,
-                           check_task_com, from_check_result, l1_closed_loop, not_measured, verdicts_document)
+from . import campaign_checks as cc
+from . import checks
+from .campaign import plan, run_jobs
+from .requirements import REQUIREMENTS, Verdict, error, judged, verdicts_document
 from .robot_model import atomic_write_text
 
-SUITE_VERSION = "0.3.0"
 PACKAGES = ("jetcub", "dartpy", "pin", "icub-models", "numpy", "scipy", "osqp", "fmpy", "pythonfmu", "control",
             "mcap", "foxglove-sdk", "hypothesis", "plotly")
+LOG_NAME = "verify.log"
+
+
+def suite_version() -> str:
+    """jetcub's version from the installed package metadata (pyproject.toml)."""
+    try:
+        return metadata.version("jetcub")
+    except metadata.PackageNotFoundError:
+        return "unknown (not installed)"
 
 
 def _git_commit() -> str:
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
-                             cwd=Path(__file__).resolve().parent)
+        here = Path(__file__).resolve().parent
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, cwd=here)
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, timeout=10, cwd=Path(__file__).resolve().parent).stdout.strip()
+                               text=True, timeout=10, cwd=here).stdout.strip()
         return out.stdout.strip() + ("-dirty" if dirty else "") if out.returncode == 0 else "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -59,10 +76,6 @@ def _packages() -> dict:
     return out
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def _json_default(o):
     if isinstance(o, (np.floating, np.integer)):
         return o.item()
@@ -70,6 +83,8 @@ def _json_default(o):
         return o.tolist()
     if isinstance(o, np.bool_):
         return bool(o)
+    if isinstance(o, Path):
+        return str(o)
     raise TypeError(f"not JSON-serialisable: {type(o)}")
 
 
@@ -116,224 +131,308 @@ class Progress:
             sys.stderr.flush()
 
 
-def _guard(rid: str, fn, *args, **kw):
-    """Run one check; a crash becomes a failing verdict with the error, never a lost requirement."""
+def guarded(rids, fn, *args, **kw) -> list[Verdict]:
+    """Run a check that returns a Verdict or a list of them; an exception makes every requirement
+    in ``rids`` an ``error`` whose reason is the exception (traceback in its details)."""
     try:
-        return fn(*args, **kw)
+        res = fn(*args, **kw)
     except Exception as exc:  # noqa: BLE001 - the verdict carries the error
-        v = not_measured(rid, f"{type(exc).__name__}: {exc}")
-        v.details["traceback"] = traceback.format_exc()
-        return v
+        tb = traceback.format_exc()
+        return [error(rid, f"the check raised {type(exc).__name__}: {exc}", {"traceback": tb}) for rid in rids]
+    return list(res) if isinstance(res, (list, tuple)) else [res]
+
+
+class VerifyRun:
+    """The state of one ``jetcub verify`` run: what has been measured so far and the outputs."""
+
+    def __init__(self, out: Path, quick: bool, jobs: int, seed: int, progress: bool):
+        self.out, self.quick, self.jobs, self.seed = out, quick, jobs, seed
+        self.prog = Progress(progress)
+        self.started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        self.t0 = time.perf_counter()
+        self.verdicts: list[Verdict] = []
+        self.outputs_failed: list[str] = []
+        self.fmu_info: dict = {}
+        self.results: list[dict] = []
+        self.bundle_extra: dict = {}
+        self.use_fmu = False
+
+    # --- the stages ------------------------------------------------------------------------
+    def fmus(self) -> str | None:
+        """FMU-VALID, FMU-EQUIVALENT; the controller FMU's path if the tasks can fly with it."""
+        self.prog.note("building and checking the FMUs")
+        from . import fmu_check
+
+        vs = guarded(("FMU-VALID", "FMU-EQUIVALENT"), fmu_check.verdicts, self.out, self.quick, self.fmu_info)
+        self.verdicts += vs
+        cfmu = fmu_check.controller_fmu_path(self.out)
+        self.use_fmu = cfmu.is_file() and all(v.status == "pass" for v in vs)
+        if not self.use_fmu:
+            self.prog.note("the controller FMU is not usable: the tasks fly with the direct call (see FMU-VALID, "
+                           "FMU-EQUIVALENT)")
+        return str(cfmu) if self.use_fmu else None
+
+    def campaign(self, controller_fmu: str | None) -> None:
+        job_list = plan(self.out, self.quick, self.seed, controller_fmu)
+        self.prog.note(f"{len(job_list)} closed-loop runs on {self.jobs} worker(s)")
+        self.results = run_jobs(job_list, self.jobs, lambda d, n, j: self.prog(d, n, f"{j.group} {j.key}"))
+
+    def task_verdicts(self) -> dict:
+        from reports.trace import Trace
+
+        tasks = {r["key"]: r for r in self.results if r["group"] == "task" and "error" not in r}
+        failed = {r["key"]: r["error"] for r in self.results if r["group"] == "task" and "error" in r}
+        for name, msg in failed.items():
+            self.prog.note(f"{name} raised: {msg}")
+        traces = {n: Trace.load(r["trace"]) for n, r in tasks.items() if r.get("trace")}
+        evidence = {n: [str(Path(r["trace"]).relative_to(self.out))] for n, r in tasks.items() if r.get("trace")}
+        if failed:  # a task that raised: its verdicts are errors, with the reason
+            why = "; ".join(f"{n}: {m}" for n, m in failed.items())
+            for rid in ("TASK1-COM", "TASK2-COM", "TASK3-COM", "TASK-ATTITUDE", "INPUT-BOUNDS", "THRUST-LIMITS",
+                        "THRUST-SATURATION", "JOINT-SATURATION", "INERTIA-DRIFT", "RANK-A-BBAR", "SV-JW",
+                        "L1-CLOSED-LOOP", "L1-COVERAGE"):
+                self.verdicts.append(error(rid, f"a task run raised — {why}"))
+            self.tasks, self.traces, self.evidence = tasks, traces, evidence
+            return traces
+        v = self.verdicts
+        v += guarded(("TASK1-COM", "TASK2-COM", "TASK3-COM"), checks.check_task_com, tasks, evidence)
+        v += guarded(("TASK-ATTITUDE",), checks.check_task_attitude, tasks, evidence)
+        v += guarded(("INPUT-BOUNDS",), checks.check_input_bounds, tasks, evidence)
+        v += guarded(("THRUST-LIMITS",), checks.check_thrust_limits, tasks, evidence)
+        v += guarded(("THRUST-SATURATION",), checks.check_thrust_saturation, traces, evidence)
+        v += guarded(("JOINT-SATURATION",), checks.check_joint_saturation, traces, evidence)
+        v += guarded(("INERTIA-DRIFT",), checks.check_inertia_drift, traces, evidence)
+        v += guarded(("RANK-A-BBAR", "SV-JW"), checks.check_rank_and_sv, traces, evidence)
+        v += guarded(("L1-CLOSED-LOOP",), checks.check_l1_closed_loop, traces, evidence)
+        v += guarded(("L1-COVERAGE",), _coverage, traces, evidence, self.results, tasks.get("task1"))
+        self.tasks, self.traces, self.evidence = tasks, traces, evidence
+        return traces
+
+    def campaign_verdicts(self) -> None:
+        fig2 = self.bundle_extra["fig2_summary"] = cc.fig2_summary(self.results)
+        stable = self.bundle_extra["stable_summary"] = cc.stable_summary(self.results)
+        self.verdicts += guarded(("FIG2-COMPARISON",), cc.check_fig2, fig2)
+        self.verdicts += guarded(("STABLE-RANGE",), cc.check_stable, stable)
+        self.verdicts += guarded(("PAPER-AS-PRINTED-TASK1", "PAPER-AS-PRINTED-TASK2", "PAPER-AS-PRINTED-TASK3"),
+                                 cc.check_paper_as_printed, self.results)
+        self.verdicts += guarded(("ABLATION",), cc.check_ablation, self.results)
+        self.bundle_extra["ablation"] = cc.ablation_table(self.results)
+
+    def analysis_verdicts(self) -> None:
+        self.prog.note("reduced-loop Lemma 1 checks, linear analysis, oracle")
+        rng = np.random.default_rng(self.seed)
+        self.verdicts += reduced_loop_verdicts(rng, self.quick, self.jobs, self.traces.get("task1"))
+        self.verdicts += guarded(("LINEAR-ANALYSIS",), linear_verdict)
+        self.verdicts += guarded(("PLANT-ORACLE",), oracle_verdict, 5 if self.quick else 20, self.seed)
+
+    def exploration(self) -> None:
+        self.prog.note("property-based exploration and closed-loop falsification")
+        try:
+            from . import falsify
+
+            self.bundle_extra["exploration"] = falsify.exploration_bundle(self.out, self.quick, self.seed,
+                                                                          jobs=self.jobs)
+            self.bundle_extra["exploration_traces"] = falsify.exploration_traces(self.out)
+        except Exception as exc:  # noqa: BLE001 - an output that failed: exit 3
+            self._output_failed("exploration.json", exc)
+
+    def _output_failed(self, name: str, exc: BaseException) -> None:
+        self.outputs_failed.append(f"{name}: {type(exc).__name__}: {exc}")
+        self.prog.note(f"writing {name} failed: {type(exc).__name__}: {exc}")
+
+    # --- the documents ---------------------------------------------------------------------
+    def provenance(self) -> dict:
+        return {"git_commit": _git_commit(), "packages": _packages(),
+                "fmu_sha256": {k: v.get("sha256") for k, v in self.fmu_info.items()}, "seed": self.seed,
+                "started": self.started, "duration_s": time.perf_counter() - self.t0, "quick": self.quick,
+                "workers": self.jobs, "tasks_via_fmu": self.use_fmu}
+
+    def document(self) -> dict:
+        for v in self.verdicts:
+            if "requirement_details.json" not in v.evidence:
+                v.evidence = list(v.evidence) + ["requirement_details.json"]
+        return verdicts_document(self.verdicts, self.provenance(), suite_version(), self.outputs_failed)
+
+    def write_verdicts(self) -> dict:
+        doc = self.document()
+        write_json(self.out / "verdicts.json", doc)
+        return doc
+
+    def write_all(self, junit) -> dict:
+        out = self.out
+        doc = self.write_verdicts()
+        write_json(out / "requirement_details.json", {"requirements": [v.details_dict() for v in self.verdicts],
+                                                      "run": {"quick": self.quick, "workers": self.jobs,
+                                                              "tasks_via_fmu": self.use_fmu}})
+        tasks = getattr(self, "tasks", {})
+        mcaps = self.write_mcaps(doc)
+        bundle = {
+            "schema": "jetcub-results/1", "verdicts": "verdicts.json",
+            "traces": {n: str(Path(r["trace"]).relative_to(out)) for n, r in tasks.items() if r.get("trace")},
+            "mcap": mcaps, "fig2": fig2_bundle(self.results, self.bundle_extra.get("fig2_summary")),
+            "stable_range": stable_bundle(self.bundle_extra["stable_summary"]) if "stable_summary" in self.bundle_extra
+            else None,
+            "fmu_validation": {k: {"path": v.get("path", ""), "sha256": v.get("sha256"),
+                                   "problems": v.get("problems", [])} for k, v in self.fmu_info.items()},
+        }
+        bundle = {k: v for k, v in bundle.items() if v is not None}
+        if "exploration" in self.bundle_extra:
+            bundle["exploration"] = self.bundle_extra["exploration"]
+            bundle["traces"].update(self.bundle_extra.get("exploration_traces", {}))
+        write_json(out / "results.json", bundle)
+        write_json(out / "campaign.json", {k: self.bundle_extra.get(k) for k in ("fig2_summary", "stable_summary",
+                                                                                  "ablation")}
+                   | {"runs": [{k: v for k, v in r.items() if k not in ("t", "rot_error")} for r in self.results]})
+        try:
+            from reports.render import render_from_dir
+
+            render_from_dir(out)
+        except Exception as exc:  # noqa: BLE001
+            self._output_failed("report.html", exc)
+        if junit:
+            try:
+                write_junit(self.document(), Path(junit))
+            except Exception as exc:  # noqa: BLE001
+                self._output_failed(str(junit), exc)
+        return self.write_verdicts()  # again: the outputs written after the first one may have failed
+
+    def write_mcaps(self, doc: dict) -> dict:
+        """One MCAP per task Trace, /verdicts included."""
+        mcaps = {}
+        if not getattr(self, "traces", None):
+            return mcaps
+        try:
+            from reports.mcap_writer import write_mcap
+
+            from .robot_model import urdf_path
+
+            urdf = urdf_path()
+        except Exception as exc:  # noqa: BLE001
+            self._output_failed("*.mcap", exc)
+            return mcaps
+        for name, tr in self.traces.items():
+            try:
+                p = write_mcap(tr, self.out / f"{name}.mcap", verdicts=doc, urdf_path=urdf)
+                mcaps[name] = p.name
+            except Exception as exc:  # noqa: BLE001
+                self._output_failed(f"{name}.mcap", exc)
+        return mcaps
+
+    def crashed(self, exc: BaseException) -> None:
+        """An exception outside every stage: keep what was measured (the rest becomes error via
+        verdicts_document), write verdicts.json and the traceback to verify.log."""
+        reason = f"the run stopped: {type(exc).__name__}: {exc}"
+        seen = {v.id for v in self.verdicts}
+        self.verdicts += [error(r.id, reason) for r in REQUIREMENTS if r.id not in seen]
+        try:
+            atomic_write_text(self.out / LOG_NAME, traceback.format_exc())
+            self.write_verdicts()
+        except Exception:  # noqa: BLE001 - the original exception is what the user must see
+            pass
 
 
 def run_verify(out_dir: str | Path, quick: bool = False, jobs: int = 2, seed: int = 20261213,
                progress: bool = True, junit: str | Path | None = None) -> dict:
-    """Compute every requirement; write the files above; return the verdicts document."""
-    from reports.trace import Trace
-
+    """Compute every requirement; write the files above; return the verdicts document (its
+    ``exit_code`` is the CLI's). An exception that escapes every guard is re-raised after
+    verdicts.json and verify.log are written."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-    t_start = time.perf_counter()
-    prog = Progress(progress)
-    rng = np.random.default_rng(seed)
-    verdicts: list[Verdict] = []
-
-    # 0. the FMUs (validated, and checked equivalent to the direct call) fly the tasks
-    prog.note("building and checking the FMUs")
-    fmu_info: dict = {}
-    fmu_verdicts = _fmu_verdicts(out, quick, fmu_info)
-    verdicts += fmu_verdicts
-    from .fmu_check import controller_fmu_path
-
-    cfmu = controller_fmu_path(out)
-    use_fmu = cfmu.is_file() and all(v.status == "pass" for v in fmu_verdicts)
-    if not use_fmu:
-        prog.note("the controller FMU is not usable: tasks fly with the direct call (see FMU-VALID/FMU-EQUIVALENT)")
-
-    # 1. closed-loop runs (tasks, FIG2, STABLE-RANGE) on the process pool
-    job_list = plan(out, quick, seed, str(cfmu) if use_fmu else None)
-    prog.note(f"{len(job_list)} closed-loop runs on {jobs} worker(s)")
-    results = run_jobs(job_list, jobs, lambda d, n, j: prog(d, n, f"{j.group} {j.key}"))
-    tasks = {r["key"]: r for r in results if r["group"] == "task"}
-    traces = {name: Trace.load(r["trace"]) for name, r in tasks.items() if r.get("trace")}
-    evidence = {name: [str(Path(r["trace"]).relative_to(out))] for name, r in tasks.items() if r.get("trace")}
-
-    # 2. MCAP per task run (evidence files)
-    mcaps = {}
+    (out / LOG_NAME).unlink(missing_ok=True)
+    run = VerifyRun(out, quick, jobs, seed, progress)
     try:
-        from reports.mcap_writer import write_mcap
-
-        from .robot_model import urdf_path
-
-        for name, tr in traces.items():
-            p = write_mcap(tr, out / f"{name}.mcap", urdf_path=urdf_path())
-            mcaps[name] = p.name
-            evidence[name].append(p.name)
-    except Exception as exc:  # noqa: BLE001
-        prog.note(f"MCAP writing failed: {type(exc).__name__}: {exc}")
-
-    # 3. requirements from the task runs
-    verdicts += check_task_com(tasks, evidence)
-    verdicts.append(check_task_attitude(tasks, evidence))
-    verdicts += check_health(tasks, evidence)
-    verdicts += check_rank_and_sv(traces, evidence)
-    verdicts.append(l1_closed_loop(traces, evidence))
-    fig2 = fig2_summary(results)
-    verdicts.append(_fig2_verdict(fig2))
-    stable = stable_summary(results)
-    verdicts.append(_stable_verdict(stable))
-
-    # 4. the reduced loop, linear analysis, oracle, FMUs
-    prog.note("reduced-loop Lemma 1 checks, linear analysis, oracle")
-    verdicts += _reduced_loop_verdicts(rng, quick, jobs, traces.get("task1"))
-    verdicts.append(_guard("LINEAR-ANALYSIS", _linear_verdict, quick))
-    verdicts.append(_guard("PLANT-ORACLE", _oracle_verdict, 5 if quick else 20, seed))
-
-    # 4b. property-based exploration: reduced loop and closed-loop falsification (worst cases
-    # with the commands that reproduce them; informational, shown in the report)
-    prog.note("property-based exploration and closed-loop falsification")
-    exploration, exploration_traces = None, {}
-    try:
-        from . import falsify
-
-        exploration = falsify.exploration_bundle(out, quick, seed, jobs=jobs)
-        exploration_traces = falsify.exploration_traces(out)
-    except Exception as exc:  # noqa: BLE001
-        prog.note(f"exploration failed: {type(exc).__name__}: {exc}")
-
-    # 5. documents
-    duration = time.perf_counter() - t_start
-    provenance = {"git_commit": _git_commit(), "packages": _packages(),
-                  "fmu_sha256": {k: v.get("sha256") for k, v in fmu_info.items()}, "seed": seed,
-                  "started": started, "duration_s": duration}
-    for v in verdicts:
-        v.evidence = list(v.evidence) + ["requirement_details.json"]
-    doc = verdicts_document(verdicts, provenance, SUITE_VERSION)
-    write_json(out / "verdicts.json", doc)
-    write_json(out / "requirement_details.json", {"requirements": [v.details_dict() for v in verdicts],
-                                                  "run": {"quick": quick, "workers": jobs, "tasks_via_fmu": use_fmu}})
-    bundle = {
-        "schema": "jetcub-results/1", "verdicts": "verdicts.json",
-        "traces": {name: str(Path(r["trace"]).relative_to(out)) for name, r in tasks.items() if r.get("trace")},
-        "mcap": mcaps,
-        "fig2": _fig2_bundle(results),
-        "stable_range": _stable_bundle(stable),
-        "fmu_validation": {k: {"path": v.get("path", ""), "sha256": v.get("sha256"), "problems": v.get("problems", [])}
-                           for k, v in fmu_info.items()},
-    }
-    if exploration is not None:
-        bundle["exploration"] = exploration
-        bundle["traces"].update(exploration_traces)
-    write_json(out / "results.json", bundle)
-    write_json(out / "campaign.json", {"fig2": fig2, "stable_range": stable,
-                                        "runs": [{k: v for k, v in r.items() if k not in ("t", "rot_error")}
-                                                 for r in results]})
-    try:
-        from reports.render import render_from_dir
-
-        render_from_dir(out)
-    except Exception as exc:  # noqa: BLE001
-        prog.note(f"report rendering failed: {type(exc).__name__}: {exc}")
-    if junit:
-        write_junit(doc, Path(junit))
-    return doc
+        cfmu = run.fmus()
+        run.campaign(cfmu)
+        run.task_verdicts()
+        run.campaign_verdicts()
+        run.analysis_verdicts()
+        run.exploration()
+        return run.write_all(junit)
+    except BaseException as exc:
+        run.crashed(exc)
+        raise
 
 
-# --- verdict builders -------------------------------------------------------------------------
+# --- verdict builders for the analyses -----------------------------------------------------------
 
-def _fig2_verdict(fig2: dict) -> Verdict:
-    rid = "FIG2-COMPARISON"
-    if fig2["n_runs"] == 0:
-        return not_measured(rid, "no FIG2 run")
-    lower = sum(w["task_lower"] for w in fig2["windows"])
-    n_stable = fig2["n_runs"] - len(fig2["unstable"])
-    measured = (f"{n_stable}/{fig2['n_runs']} stable; task-based lower in {lower}/{len(fig2['windows'])} "
-                f"windows of {5:g} s")
-    viol = [(w["t0"], w["task_based"], w["momentum_based"]) for w in fig2["windows"] if not w["task_lower"]]
-    viol += [(k, "unstable", "stable") for k in fig2["unstable"]]
-    return Verdict(rid, measured, "pass" if fig2["passed"] else "fail", viol, len(viol), ["results.json"],
-                   {"windows": fig2["windows"], "unstable": fig2["unstable"]})
+def _coverage(traces: dict, evidence: dict, results: list[dict], task1: dict | None) -> Verdict:
+    return checks.check_l1_coverage(traces, evidence, cc.tradeoff_rows(results, task1))
 
 
-def _stable_verdict(stable: dict) -> Verdict:
-    rid = "STABLE-RANGE"
-    tb = [c for row in stable["task_based"] for c in row if c is not None]
-    n_tb = sum(c["stable"] for c in tb)
-    n_mb = sum(c["stable"] for c in stable["momentum_based"])
-    measured = (f"task-based {n_tb}/{len(tb)} grid points stable, momentum-based {n_mb}/"
-                f"{len(stable['momentum_based'])}; unstable inside the paper's ranges: "
-                f"{stable['unstable_inside_paper_ranges'] or 'none'}")
-    return Verdict(rid, measured, "pass" if stable["passed"] else "fail",
-                   [(k, "unstable", "stable") for k in stable["unstable_inside_paper_ranges"]],
-                   len(stable["unstable_inside_paper_ranges"]), ["results.json"], stable)
+def _reduced(rid: str, res, summary: str) -> Verdict:
+    d = res.to_dict()
+    return Verdict(rid, judged(rid, res.passed), summary, None, d["violations"], d["n_violations"], [],
+                   {"measured": d["measured"]})
 
 
-def _reduced_loop_verdicts(rng, quick: bool, jobs: int, task1_trace=None) -> list[Verdict]:
-    try:
-        from . import reduced_loop as rl
-    except Exception as exc:  # noqa: BLE001
-        return [not_measured(r, f"reduced loop unavailable: {exc}") for r in ("L1-REDUCED", "L1-LOCAL", "EQ18A-INERTIA")]
+def reduced_loop_verdicts(rng, quick: bool, jobs: int, task1_trace=None) -> list[Verdict]:
     from concurrent.futures import ProcessPoolExecutor
 
-    out = []
     pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
     kw = {"map_fn": pool.map} if pool is not None else {}
     try:
-        return _reduced_loop_run(rl, rng, quick, kw, out, task1_trace)
+        return _reduced_loop_run(rng, quick, kw, task1_trace)
     finally:
         if pool is not None:
             pool.shutdown()
 
 
-def _reduced_loop_run(rl, rng, quick, kw, out, task1_trace=None) -> list[Verdict]:
+def _l1_reduced(rng, quick, kw) -> Verdict:
+    from . import reduced_loop as rl
+
+    r = rl.check_l1_reduced(rng, quick=quick, **kw)
+    m = r.measured
+    return _reduced("L1-REDUCED", r, (
+        f"{m['n_cases']} cases: worst V̇/max(1,V) = {m['worst_vdot_ratio']:.3g} (bound 1e-9), |(22) − (23)| relative "
+        f"{m['worst_eq22_23_rel']:.3g} (bound 1e-9), |V̇ − dV/dt| relative {m['worst_dvdt_rel']:.3g} (bound 1e-3)"))
+
+
+def _l1_local(rng, quick, kw) -> Verdict:
+    from . import reduced_loop as rl
+
+    r = rl.check_l1_local(rng, quick=quick, **kw)
+    m = r.measured
+    req = [x for x in m["runs"] if x["group"] == "required"]
+    if not req:
+        return error("L1-LOCAL", "no required run")
+    worst = max(req, key=lambda x: (x["convergence_time_s"] or math.inf) / (x["bound_s"] or math.inf))
+    wt = worst["convergence_time_s"]
+    summary = (f"{m['n_required'] - m['n_required_failed']}/{m['n_required']} runs from up to 60° below 1° within "
+               f"{rl.LOCAL_RATE_MARGIN:g}× the linear prediction; slowest relative to its bound: "
+               f"{'not converged' if wt is None else f'{wt:.3g} s'} vs bound {worst['bound_s']:.3g} s "
+               f"(prediction {worst['predicted_time_s']:.3g} s; {worst['reference']}, c0 = {worst['c0']:g}, "
+               f"c1 = {worst['c1']:g}, from {worst['initial_error_deg']:g}°); largest converged initial error "
+               f"{m['largest_converged_initial_error_deg']}°")
+    return _reduced("L1-LOCAL", r, summary)
+
+
+def _eq18a(rng, quick, kw, task1_trace) -> Verdict:
+    from controller.model import RobotModel
+
+    from . import reduced_loop as rl
+    from .robot_model import urdf_path
+
+    path = rl.inertia_path_from_trace(task1_trace, RobotModel(urdf_path())) if task1_trace is not None else None
+    r = rl.check_eq18a_inertia(rng, quick=quick, inertia_path=path, **kw)
+    m = r.measured
+    txt = (f"worst V̇ = {m['worst_vdot']:.3g} (V̇/max(1,V) {m['worst_vdot_ratio']:.3g}); first synthetic drift with "
+           f"V̇ > 0: {m.get('smallest_drift_ratio_with_positive_vdot')}")
+    if m.get("robot_path_max_drift_ratio") is not None:
+        txt += f"; the robot's Task 1 inertia drift {100 * m['robot_path_max_drift_ratio']:.1f} % of |I_0|"
+    form = m.get("robot_path_form_min_eig_ratio")
+    if form:
+        txt += f", V̇-form min eigenvalue ratio {min(form.values()):.3g} (>= 0: V̇ <= 0 at every state)"
+    return _reduced("EQ18A-INERTIA", r, txt)
+
+
+def _reduced_loop_run(rng, quick, kw, task1_trace=None) -> list[Verdict]:
     """The three reduced-loop checks (cases drawn here from rng; ``kw`` may carry a pool's map);
     EQ18A-INERTIA also along the robot's own ^{G[B]}I(s(t)) of this run's Task 1 trace."""
-    r1 = _guard("L1-REDUCED", rl.check_l1_reduced, rng, quick=quick, **kw)
-    if isinstance(r1, Verdict):
-        out.append(r1)
-    else:
-        m = r1.measured
-        out.append(from_check_result("L1-REDUCED", r1, summary=(
-            f"{m['n_cases']} cases: worst V̇/max(1,V) = {m['worst_vdot_ratio']:.3g}, |(22)-(23)| rel. "
-            f"{m['worst_eq22_23_rel']:.3g}, |V̇ - dV/dt| rel. {m['worst_dvdt_rel']:.3g}")))
-    r2 = _guard("L1-LOCAL", rl.check_l1_local, rng, quick=quick, **kw)
-    out.append(r2 if isinstance(r2, Verdict) else from_check_result("L1-LOCAL", r2, summary=_summary(r2.measured, (
-        "largest_converged_initial_error_deg", "n_required", "n_required_failed",
-        "worst_required_convergence_time_s"))))
-    path = None
-    if task1_trace is not None:
-        from controller.model import RobotModel
-
-        from .robot_model import urdf_path
-
-        path = _guard("EQ18A-INERTIA", rl.inertia_path_from_trace, task1_trace, RobotModel(urdf_path()))
-        path = None if isinstance(path, Verdict) else path
-    r3 = _guard("EQ18A-INERTIA", rl.check_eq18a_inertia, rng, quick=quick, inertia_path=path, **kw)
-    if isinstance(r3, Verdict):
-        out.append(r3)
-    else:
-        m = r3.measured
-        form = m.get("robot_path_form_min_eig_ratio")
-        drift = m.get("robot_path_max_drift_ratio")
-        txt = (f"worst V̇ = {m['worst_vdot']:.3g} (V̇/max(1,V) {m['worst_vdot_ratio']:.3g}); first synthetic drift "
-               f"with V̇ > 0: {m.get('smallest_drift_ratio_with_positive_vdot')}")
-        if drift is not None:
-            txt += f"; robot's Task 1 inertia drift {100 * drift:.1f} % of |I_0|"
-        if form:
-            txt += f", V̇-form min eigenvalue ratio {min(form.values()):.3g} (>= 0: V̇ <= 0 at every state)"
-        out.append(from_check_result("EQ18A-INERTIA", r3, summary=txt))
-    return out
+    return (guarded(("L1-REDUCED",), _l1_reduced, rng, quick, kw) + guarded(("L1-LOCAL",), _l1_local, rng, quick, kw)
+            + guarded(("EQ18A-INERTIA",), _eq18a, rng, quick, kw, task1_trace))
 
 
-def _summary(measured: dict, keys) -> str:
-    parts = [f"{k} = {measured[k]:.4g}" if isinstance(measured.get(k), (int, float)) else f"{k} = {measured.get(k)}"
-             for k in keys if k in measured]
-    return "; ".join(parts) if parts else json.dumps({k: v for k, v in measured.items() if not isinstance(v, list)},
-                                                     default=str)[:300]
-
-
-def _linear_verdict(quick: bool) -> Verdict:
+def linear_verdict() -> Verdict:
     from . import linear_analysis as la
 
     res = la.analyse()
@@ -341,45 +440,46 @@ def _linear_verdict(quick: bool) -> Verdict:
     summary = (f"all {res['summary_grid']['n']} grid points stable; in the paper's range min damping "
                f"ζ = {pr['min_zeta']:.3g} at {pr['min_zeta_at']}, slowest decay {pr['slowest_rate']:.3g} 1/s at "
                f"{pr['slowest_rate_at']}; with c1 = 2√c0 min ζ = {rm['min_zeta']:.3g}")
-    return Verdict("LINEAR-ANALYSIS", summary, "info", [], 0, [], res)
+    return Verdict("LINEAR-ANALYSIS", "info", summary, pr["slowest_rate"], details=res)
 
 
-def _oracle_verdict(n: int, seed: int) -> Verdict:
+def oracle_verdict(n: int, seed: int, model_urdf=None) -> Verdict:
     from .oracles import plant_oracle
     from .robot_model import urdf_path
 
-    res = plant_oracle(urdf_path(), n, seed)
-    return Verdict("PLANT-ORACLE", res["worst"], "pass" if res["passed"] else "fail",
+    res = plant_oracle(urdf_path(), n, seed, model_urdf)
+    worst_q = max(res["max_abs_difference"], key=res["max_abs_difference"].get)
+    measured = (f"largest difference over {n} random states {res['worst']:.3g} ({worst_q}; tolerance "
+                f"{res['tolerance']:g})")
+    return Verdict("PLANT-ORACLE", "pass" if res["passed"] else "fail", measured, res["worst"],
                    [(k, v, res["tolerance"]) for k, v in res["max_abs_difference"].items() if v > res["tolerance"]],
-                   0 if res["passed"] else 1, [], res)
+                   sum(v > res["tolerance"] for v in res["max_abs_difference"].values()), [], res)
 
 
-def _fmu_verdicts(out: Path, quick: bool, info: dict) -> list[Verdict]:
-    try:
-        from . import fmu_check
-    except Exception as exc:  # noqa: BLE001
-        return [not_measured("FMU-VALID", f"FMU tools unavailable: {exc}"),
-                not_measured("FMU-EQUIVALENT", f"FMU tools unavailable: {exc}")]
-    return fmu_check.verdicts(out, quick, info)
-
-
-def _fig2_bundle(results: list[dict]) -> dict:
+def fig2_bundle(results: list[dict], summary: dict | None) -> dict:
+    """Fig. 2's runs per controller label for the report, plus the hold-R_d(0) line."""
     from controller.references import chirp_frequency
 
     runs = {}
     for r in results:
-        if r["group"] != "fig2":
+        if r["group"] != "fig2" or "error" in r:
             continue
         t = np.asarray(r["t"], dtype=float)
         e = np.asarray(r["rot_error"], dtype=float)
         e = np.where(e < 0, np.nan, e)
+        gains = {k: v for k, v in r["gains"].items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
         runs.setdefault(r["controller"], []).append({
-            "label": r["key"], "gains": r["gains"], "t": t.tolist(),
+            "label": r["key"], "gains": gains, "t": t.tolist(),
             "frequency_hz": [float(chirp_frequency(x)) for x in t], "rot_error_norm": e.tolist()})
-    return {"runs": runs, "note": "rot_error_norm: geodesic angle between I_R_B and R_d [rad]; thinned"}
+    out = {"runs": runs, "note": "rot_error_norm: geodesic angle between I_R_B and R_d [rad]; thinned. "
+           "momentum-based: the paper's baseline (h_d,ω = 0); momentum-based+ff: with the angular feed-forward "
+           "(ours); hold: the error of holding R_d(0)"}
+    if summary and "hold" in summary:
+        out["hold"] = summary["hold"]
+    return out
 
 
-def _stable_bundle(stable: dict) -> dict:
+def stable_bundle(stable: dict) -> dict:
     tb = stable["task_based"]
     return {
         "task_based": {"c0": stable["c0"], "c1": stable["c1"],
@@ -394,21 +494,28 @@ def _stable_bundle(stable: dict) -> dict:
 
 
 def write_junit(doc: dict, path: Path) -> None:
-    """The requirements as JUnit XML test cases (failures carry the measured value)."""
+    """The requirements as JUnit XML test cases: fail -> <failure>, error -> <error>, n/a ->
+    <skipped> (the measured value and the reason in the message)."""
     from xml.sax.saxutils import escape, quoteattr
 
     reqs = doc["requirements"]
     n_fail = sum(r["status"] == "fail" for r in reqs)
-    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
-             f'<testsuites name="jetcub verify" tests="{len(reqs)}" failures="{n_fail}">',
-             f'<testsuite name="requirements" tests="{len(reqs)}" failures="{n_fail}" '
-             f'time="{doc["provenance"]["duration_s"]:.1f}">']
+    n_err = sum(r["status"] == "error" for r in reqs)
+    n_skip = sum(r["status"] == "n/a" for r in reqs)
+    head = f'tests="{len(reqs)}" failures="{n_fail}" errors="{n_err}" skipped="{n_skip}"'
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>', f'<testsuites name="jetcub verify" {head}>',
+             f'<testsuite name="requirements" {head} time="{doc["provenance"]["duration_s"]:.1f}">']
     for r in reqs:
         name = quoteattr(f"{r['id']}: {r['title']}")
         lines.append(f'<testcase classname="jetcub.requirements" name={name}>')
         msg = quoteattr(f"measured {r['measured']}; threshold {r['threshold']}")
+        body = escape(json.dumps(r.get("reason", ""), default=str))
         if r["status"] == "fail":
-            lines.append(f"<failure message={msg}>{escape(json.dumps(r.get('violations', [])[:10], default=str))}</failure>")
+            lines.append(f"<failure message={msg}>{body}</failure>")
+        elif r["status"] == "error":
+            lines.append(f"<error message={msg}>{body}</error>")
+        elif r["status"] == "n/a":
+            lines.append(f"<skipped message={msg}/>")
         else:
             lines.append(f"<system-out>{escape(str(r['status']))}: {escape(str(r['measured']))}</system-out>")
         lines.append("</testcase>")
@@ -417,12 +524,15 @@ def write_junit(doc: dict, path: Path) -> None:
 
 
 def print_summary(doc: dict) -> None:
-    print(f"jetcub verify {doc['suite_version']}: {'PASSED' if doc['passed'] else 'FAILED'} "
-          f"({doc['provenance']['duration_s']:.0f} s, commit {doc['provenance']['git_commit'][:12]})")
+    s = doc["summary"]
+    verdict = {0: "PASSED", 1: "FAILED", 3: "ERROR"}[doc["exit_code"]]
+    print(f"jetcub verify {doc['suite_version']}: {verdict} — {s['pass']} pass, {s['fail']} fail, {s['error']} error, "
+          f"{s['info']} info, {s['n/a']} n/a ({doc['provenance']['duration_s']:.0f} s, commit "
+          f"{doc['provenance']['git_commit'][:12]})")
     for r in doc["requirements"]:
-        m = r["measured"]
-        m = f"{m:.4g}" if isinstance(m, float) else str(m)
-        print(f"  {r['status'].upper():<4}  {r['id']:<16} {m[:150]}")
+        print(f"  {r['status'].upper():<5} {r['id']:<23} {str(r['measured'])[:160]}")
+    for o in doc.get("outputs_failed", []):
+        print(f"  OUTPUT FAILED  {o}")
 
 
 __all__ = ["run_verify", "write_junit", "print_summary", "REQUIREMENTS"]

@@ -50,8 +50,11 @@ def test_simulate_closed_loop_writes_figures_and_trace(tmp_path, capsys, control
 def test_simulate_with_the_controller_fmu_equals_the_direct_call(tmp_path, capsys):
     from reports.trace import Trace
 
-    assert main(["simulate", "task1", "--fmu", "--duration", "0.3", "--out", str(tmp_path / "fmu")]) == 0
-    assert main(["simulate", "task1", "--duration", "0.3", "--out", str(tmp_path / "direct")]) == 0
+    # 0.3 s does not reach TASK1-ROT-RMS's window (from t = 2 s): exit 3, never a pass on nothing
+    assert main(["simulate", "task1", "--fmu", "--duration", "0.3", "--out", str(tmp_path / "fmu")]) == 3
+    assert "ERROR TASK1-ROT-RMS" in capsys.readouterr().out
+    assert main(["simulate", "task1", "--duration", "0.3", "--out", str(tmp_path / "direct")]) == 3
+    assert json.loads((tmp_path / "direct" / "task1.json").read_text())["status"] == "error"
     a, b = Trace.load(tmp_path / "fmu" / "task1.npz"), Trace.load(tmp_path / "direct" / "task1.npz")
     assert json.loads((tmp_path / "fmu" / "task1.json").read_text())["controller_fmu"] is True
     for key in ("I_p_B", "u1", "u2", "T", "V"):

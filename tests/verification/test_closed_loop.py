@@ -37,10 +37,12 @@ def test_short_task1_meets_task1_figures(urdf):
     assert np.abs(trace["u2"]).max() <= params.u2_max + 1e-12
     assert trace["T"].min() >= 0 and np.all(trace["T"] <= np.array([130.0, 130.0, 220.0, 220.0]))
     assert trace["qp_status"].sum() == 0
-    assert all(np.all(np.isfinite(v)) for k, v in trace.rows.items() if k not in ("V", "V1", "V2", "V3", "Vdot", "Vdot_closed", "eq15_residual"))
+    # every row finite; the held command's residual has no value at the first step (no command held yet)
+    assert all(np.all(np.isfinite(v)) for k, v in trace.rows.items() if k != "eq20_residual_w_held")
+    assert np.isnan(trace["eq20_residual_w_held"][0]) and np.all(np.isfinite(trace["eq20_residual_w_held"][1:]))
     # (23) V̇ = −c1 bᵀPb − c0 aᵀPa <= 0 at every step. (22) with the measured ω̃ differs from
     # (23) by the closed-loop residual of (15) (relative gap 2e-6 .. 1e-4 here); checking V along
-    # trajectories with the lemma's premises flagged is the Verification issue's L1-CLOSED-LOOP.
+    # trajectories against the residual allowance is L1-CLOSED-LOOP (verification.lemma1_loop).
     assert np.all(trace["Vdot_closed"] <= 0)
     assert np.all(np.isfinite(trace["V"])) and np.all(trace["eq15_residual"] < 1e-2)
 

@@ -31,14 +31,13 @@ from hypothesis import strategies as st
 from controller.params import ControllerParams
 from controller.references import make_reference
 from plant.dart_plant import bounded_least_squares
-from reports.schema import bundle_from_dict
+from reports.bundle import bundle_from_dict
 from reports.trace import Trace
 from verification.cosim import run_cosim
 from verification.falsify import (START, TARGETS, case_inputs, closed_loop_measures, exploration_bundle,
                                   exploration_traces, replay, run_falsify)
+from verification.lemma1_loop import lemma1_steps
 from verification.reduced_loop import axis_angle_to_R
-from verification.requirements import L1_CL_TOL
-from verification.scenarios import lemma1_assumptions
 from verification.strategies import gains, unit_vectors
 
 MAX_OFFSET = math.radians(15.0)
@@ -61,7 +60,9 @@ def fly_tilted(urdf, model, fmu, axis, angle, c0, c1):
     I_R_B0 = axis_angle_to_R(np.asarray(axis, dtype=float), angle) @ ref.sample(0.0).I_R_d
     # s = home: loop_setup trims the thrusts at this attitude but keeps the posture (without s it
     # would search a hovering posture, seconds per attitude; a tilted home posture need not hover)
-    trace = run_cosim(urdf, ref, ControllerParams(c0=c0, c1=c1), HORIZON, initial={"I_R_B": I_R_B0, "s": model.home},
+    # I_0 frozen at t = 0 as Lemma 1's (15) has it (at hover the default re-freeze would redefine it every step)
+    trace = run_cosim(urdf, ref, ControllerParams(c0=c0, c1=c1, I0_refreeze=False), HORIZON,
+                      initial={"I_R_B": I_R_B0, "s": model.home},
                       record_links=False, controller_fmu=fmu)
     return trace, I_R_B0
 
@@ -82,9 +83,10 @@ def check_start_trim(trace, model, I_R_B0):
 
 def test_tilted_starts_stay_bounded_and_V_decreases(urdf, model, controller_fmu):
     """Property (``ci`` profile, 8 examples + 2 explicit): every run is bounded (no divergence,
-    no QP failure, finite, rotation error <= initial + 5°, CoM error < 0.5 m) and
-    V_{k+1} − V_k <= 1e-6·max(1, V_k) at every control step where lemma1_assumptions holds at
-    both ends. Across the examples some steps must qualify (the V check is not vacuous)."""
+    no QP failure, finite, rotation error <= initial + 5°, CoM error < 0.5 m) and V rises over no
+    checked control period more than its measured premise residuals allow (L1-CLOSED-LOOP's check,
+    verification.lemma1_loop). Across the examples some periods must be informative (Lemma 1
+    predicts a decrease the residuals cannot mask: the V check is not vacuous)."""
     seen = []
 
     @settings(max_examples=8)
@@ -105,14 +107,12 @@ def test_tilted_starts_stay_bounded_and_V_decreases(urdf, model, controller_fmu)
         assert rot.max() < rot[0] + ROT_MARGIN, (math.degrees(rot.max()), math.degrees(rot[0]))
         com = np.linalg.norm(trace["com_error"], axis=1)
         assert com.max() < COM_MAX, com.max()
-        # V at the control rate, where Lemma 1's premises hold at both ends of the step
-        V = trace["V"]
-        ok = lemma1_assumptions(trace)
-        hold = ok[1:] & ok[:-1]
-        rel = (V[1:] - V[:-1]) / np.maximum(1.0, np.abs(V[:-1]))
-        bad = np.flatnonzero(hold & (rel > L1_CL_TOL))
-        assert bad.size == 0, [(float(trace["t"][i + 1]), float(rel[i])) for i in bad[:5]]
-        seen.append(int(hold.sum()))
+        # V over every checked held control period: no rise beyond the residual allowance
+        L = lemma1_steps(trace)
+        bad = np.flatnonzero(L.violated)
+        assert bad.size == 0, [(float(L.t[i]), float(L.dV[i]), float(L.allowance[i])) for i in bad[:5]]
+        assert L.checked.sum() == L.t.size  # I_0 frozen, no QP failure: every period is checked
+        seen.append(int(L.informative.sum()))
 
     prop()
     assert sum(seen) > 0, seen
@@ -162,7 +162,7 @@ def run_command(cmd: str) -> dict:
 
 
 def check_exploration(summary: dict, out_dir) -> None:
-    """Schema (reports.schema), files and trace labels of an exploration summary."""
+    """Schema (reports.verdicts, reports.bundle), files and trace labels of an exploration summary."""
     assert set(summary) == {"examples_run", "profile", "seed", "command", "observations", "worst_cases"}
     traces = exploration_traces(out_dir) if (out_dir / "exploration.json").is_file() else {
         w["trace"]: f"{w['trace']}.npz" for w in summary["worst_cases"] if w["trace"]}

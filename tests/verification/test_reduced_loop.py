@@ -93,18 +93,27 @@ def test_L1_checks_have_power_with_the_papers_printed_c1_term():
 
 
 def test_l1_local_small_configs_pass_and_fail():
-    """Constant R_d from 60°: c0 = c1 = 52.5 converges (linear rate 0.5/s), c0 = 30, c1 = 75 does
-    not within 30 s (slowest linear rate 0.115/s: ln(60)/0.115 = 36 s)."""
+    """Constant R_d from 60°, c0 = c1 = 52.5: the error falls below 1° at about the time the linear
+    rate (0.5 1/s) predicts, within the 1.5× bound; from 178° (far outside the linear region) it
+    takes 2.5× the prediction: the rate requirement fails. Along Task 1's R_d(t) the Floquet rate
+    (0.13 1/s) is the prediction, and the loop meets it."""
     ok = rl.check_l1_local(np.random.default_rng(0), G_B_I_ref=I_ROBOT, required_deg=(60.0,), gains=((52.5, 52.5),),
                            references=("constant",), scan_deg=())
     assert ok.passed and ok.measured["largest_converged_initial_error_deg"] == 60.0
-    assert ok.measured["worst_required_convergence_time_s"] < 15.0
-    bad = rl.check_l1_local(np.random.default_rng(0), G_B_I_ref=I_ROBOT, required_deg=(60.0,), gains=((30.0, 75.0),),
+    run = ok.measured["runs"][0]
+    assert run["linear_rate"] == pytest.approx(0.5, rel=1e-9) and run["predicted_time_s"] == pytest.approx(
+        math.log(60.0) / 0.5, rel=1e-9)
+    assert run["convergence_time_s"] <= 1.5 * run["predicted_time_s"]
+    bad = rl.check_l1_local(np.random.default_rng(0), G_B_I_ref=I_ROBOT, required_deg=(178.0,), gains=((52.5, 52.5),),
                             references=("constant",), scan_deg=())
     assert not bad.passed
     v = bad.violations[0]
-    assert v.time == 30.0 and v.bound == 1.0 and v.value > 1.0
-    assert bad.measured["largest_converged_initial_error_deg"] is None
+    assert v.value > v.bound == bad.measured["runs"][0]["bound_s"]
+    run = bad.measured["runs"][0]
+    assert not run["within_bound"] and (run["convergence_time_s"] is None or run["convergence_time_s"] > v.bound)
+    tr = rl.check_l1_local(np.random.default_rng(0), G_B_I_ref=I_ROBOT, required_deg=(30.0,), gains=((52.5, 52.5),),
+                           references=("task1",), scan_deg=())
+    assert tr.passed and tr.measured["runs"][0]["linear_rate"] == pytest.approx(0.1297, abs=1e-3)
 
 
 def test_local_tolerance_is_tight_enough_for_a_1_degree_criterion():

@@ -1,0 +1,88 @@
+"""``jetcub verify --quick`` end to end (real FMUs, DART, OSQP), and what a broken checker does:
+a check that raises is an ``error`` and exit 3, never an ordinary failure; an exception outside
+every check still leaves verdicts.json (the rest ``error``) and exits 3 with its traceback in a
+log file. The broken checkers are jetcub's own functions replaced by raising ones — the
+simulators are the real ones."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from reports.verdicts import validate_verdicts
+from verification import checks, explore, verify
+from verification.cli import main
+
+
+def _broken(*_args, **_kw):
+    raise ZeroDivisionError("a checker bug")
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    """One quick verification with INERTIA-DRIFT's check broken; (exit code, out dir, stderr)."""
+    out = tmp_path_factory.mktemp("verify")
+    mp = pytest.MonkeyPatch()
+    mp.setattr(checks, "check_inertia_drift", _broken)
+    try:
+        code = main(["verify", "--quick", "--no-progress", "--jobs", "2", "--out", str(out),
+                     "--junit", str(out / "junit.xml")])
+    finally:
+        mp.undo()
+    return code, out
+
+
+def test_quick_verify_writes_every_output_and_a_broken_check_is_an_error_with_exit_3(quick_run):
+    code, out = quick_run
+    assert code == 3
+    doc = json.loads((out / "verdicts.json").read_text())
+    v = validate_verdicts(doc)
+    assert v.exit_code == 3 and not v.passed
+    by = {r["id"]: r for r in doc["requirements"]}
+    assert by["INERTIA-DRIFT"]["status"] == "error" and "ZeroDivisionError: a checker bug" in by["INERTIA-DRIFT"]["reason"]
+    # the rest was measured: no other error, and the landed controller's verdicts
+    assert [r["id"] for r in doc["requirements"] if r["status"] == "error"] == ["INERTIA-DRIFT"]
+    for rid in ("TASK1-COM", "TASK2-COM", "TASK3-COM", "INPUT-BOUNDS", "THRUST-LIMITS", "L1-CLOSED-LOOP",
+                "FMU-VALID", "FMU-EQUIVALENT"):
+        assert by[rid]["status"] == "pass", (rid, by[rid]["measured"])
+    assert doc["provenance"]["quick"] is True and doc["provenance"]["tasks_via_fmu"] is True
+    for name in ("report.html", "results.json", "requirement_details.json", "campaign.json", "junit.xml",
+                 "task1.mcap", "task2.mcap", "task3.mcap", "traces/task2.npz"):
+        assert (out / name).is_file(), name
+    assert not list(out.glob("**/*.tmp")) and not (out / "verify.log").exists()
+    assert "<error" in (out / "junit.xml").read_text()
+
+
+def test_the_mcaps_of_verify_carry_the_verdicts(quick_run):
+    from mcap.reader import make_reader
+
+    _, out = quick_run
+    with open(out / "task1.mcap", "rb") as f:
+        reader = make_reader(f)
+        topics = {ch.topic for ch in reader.get_summary().channels.values()}
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert "/verdicts" in topics and "verdicts" in meta
+
+
+def test_an_exception_outside_the_checks_exits_3_and_keeps_what_was_measured(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(verify, "plan", _broken)
+    code = main(["verify", "--quick", "--no-progress", "--out", str(tmp_path)])
+    assert code == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("jetcub: internal error: ZeroDivisionError: a checker bug; traceback in ")
+    assert "Traceback" in (tmp_path / "verify.log").read_text()
+    doc = json.loads((tmp_path / "verdicts.json").read_text())
+    by = {r["id"]: r for r in doc["requirements"]}
+    assert by["FMU-VALID"]["status"] == "pass"  # measured before the exception
+    assert by["TASK1-COM"]["status"] == "error" and "the run stopped" in by["TASK1-COM"]["reason"]
+    assert doc["exit_code"] == 3
+
+
+def test_explore_exit_codes_follow_the_property_statuses(tmp_path, monkeypatch, capsys):
+    assert main(["explore", "--examples", "2", "--out", str(tmp_path / "ok")]) == 0
+    assert "PASS  L1-REDUCED" in capsys.readouterr().out
+    monkeypatch.setattr(explore, "evaluate_rank", _broken)
+    assert main(["explore", "--examples", "2", "--out", str(tmp_path / "broken")]) == 3
+    summary = json.loads((tmp_path / "broken" / "summary.json").read_text())
+    assert summary["properties"]["RANK"]["status"] == "error" and summary["status"] == "error"
