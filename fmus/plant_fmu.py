@@ -5,6 +5,11 @@ robot URDF bundled in the FMU's resources. Variables (value references in this o
 match the controller FMU's, so a master connects them by name):
 
 Parameters (fixed): dt [s] physics step, joint_mode ('ideal' | 'torque'), K_P_s, K_I_s (eq. 9),
+  the plant-side imperfections of PlantConfig, each off at its default (see plant.dart_plant):
+  thrust_tau [s], thrust_omega_n [rad/s], thrust_zeta [1], thrust_rate_limit [N/s],
+  thrust_noise_std [1], thrust_noise_bandwidth [Hz, declared as 1/s], seed (Integer),
+  fault_jet ('' or a jet name), fault_jet_T_max_fraction [1], fault_jet_t [s],
+  fault_joint ('' or a joint name), fault_joint_t [s];
   and the start state (the keyword arguments of JetPlant.reset): I_p_B0_{x,y,z},
   I_R_B0_{11..33} (row-major rotation matrix: exact, no quaternion round trip), I_v_B0_*,
   I_omega_B0_*, s0_<joint>, ds0_<joint>, T0_<jet>. A master that wants the trimmed start of the
@@ -12,11 +17,13 @@ Parameters (fixed): dt [s] physics step, joint_mode ('ideal' | 'torque'), K_P_s,
 Inputs: u1_<jet> = dT/dt [N/s], u2_<joint> = ds*/dt [rad/s], held over the communication step.
 Outputs (the state at the communication point, paper convention, inertial frame I):
   I_p_B_*, I_q_B_{x,y,z,w} (w >= 0), I_R_B_{11..33}, I_v_B_*, I_omega_B_*, s_<joint>,
-  ds_<joint>, T_<jet>, and DART's CoM I_p_G_*, I_v_G_*, jet points jet_p_<jet>_* and thrust
+  ds_<joint>, T_<jet> (the ACTUAL thrust), T_cmd_<jet> (the commanded thrust: = T_<jet> without
+  a jet imperfection), and DART's CoM I_p_G_*, I_v_G_*, jet points jet_p_<jet>_* and thrust
   directions jet_l_<jet>_*, rate_saturations (physics steps with a clipped |u1|), and JetPlant's
-  clip counters since initialization: thrust_clip_count_<jet>, thrust_clip_max_<jet> [N],
-  joint_clip_count_<joint>, joint_clip_max_<joint> [rad/s] (Integer counts are one variable
-  each: the FMI layer labels Real groups only).
+  clip counters since initialization: thrust_clip_count_<jet>, thrust_clip_max_<jet> [N] (of
+  the command), joint_clip_count_<joint>, joint_clip_max_<joint> [rad/s],
+  thrust_rate_limit_count_<jet>, thrust_bound_clip_count_<jet> (of the actual thrust) (Integer
+  counts are one variable each: the FMI layer labels Real groups only).
 
 Timing (FMI 2.0 §4.2.2): fmi2DoStep(t, h) requires h = m·dt (m >= 1 integer) and t = start +
 (physics steps so far)·dt; it holds the inputs for m physics steps (JetPlant.advance) and the
@@ -24,8 +31,9 @@ outputs are then the state at t + h. A step that fails (e.g. the plant diverges)
 state it started from and returns fmi2Error.
 
 FMU state (fmi2GetFMUstate): DART's generalized positions and velocities, the thrusts, the
-eq. (9) integral, the step and clip counters and the world time — everything JetPlant.advance
-reads or counts.
+eq. (9) integral, the step and clip counters, the world time and JetPlant.imperfection_state()
+(commanded thrust, jet-model state, noise generator) — everything JetPlant.advance reads or
+counts; a restored state before a joint fault's time unlocks the joint again.
 """
 
 from __future__ import annotations
@@ -64,13 +72,35 @@ URDF_NAME = "robot.urdf"
 START = ("I_p_B0", "I_R_B0", "I_v_B0", "I_omega_B0", "s0", "ds0", "T0")
 #: JetPlant's clip counter arrays and their dtypes (FMU state)
 CLIP_COUNTERS = {"thrust_clip_count": int, "thrust_clip_max": float, "joint_clip_count": int, "joint_clip_max": float}
+#: PlantConfig's imperfection fields: FMU parameter = field name (type, unit, description)
+IMPERFECTIONS = {
+    "thrust_tau": (REAL, "s", ("first-order lag time constant tau of every jet's actual thrust behind its command [s]; "
+                               "0: no lag")),
+    "thrust_omega_n": (REAL, "rad/s", ("natural frequency omega_n of a second-order jet response [rad/s]; 0: none "
+                                       "(not together with thrust_tau > 0)")),
+    "thrust_zeta": (REAL, "1", "damping ratio zeta of the second-order jet response [1], > 0"),
+    "thrust_rate_limit": (REAL, "N/s", "bound on |dT/dt| of every jet's actual thrust [N/s]; 0: no bound"),
+    "thrust_noise_std": (REAL, "1", ("relative thrust noise: stationary std of T/T_noise_free - 1 [1], in [0, 1); 0: "
+                                     "none")),
+    "thrust_noise_bandwidth": (REAL, "1/s", ("cutoff frequency f_c of the thrust noise's first-order filter [1/s] "
+                                             "(= Hz), in (0, 1/(2 dt)]")),
+    "seed": (INTEGER, None, ("seed (integer >= 0) of the thrust noise's random generator, re-seeded at "
+                             "initialization")),
+    "fault_jet": (STRING, None, "name of the jet that weakens at fault_jet_t, or empty for none"),
+    "fault_jet_T_max_fraction": (REAL, "1", ("T_max of the faulty jet after its fault as a fraction of the nominal "
+                                             "[1], in [0, 1]; 0: flame-out")),
+    "fault_jet_t": (REAL, "s", "time of the jet fault [s], >= 0"),
+    "fault_joint": (STRING, None, ("name of the joint that freezes (held at its position, u2 ignored) at "
+                                   "fault_joint_t, or empty for none")),
+    "fault_joint_t": (REAL, "s", "time of the joint fault [s], >= 0"),
+}
 
 
 def plant_groups(joint_names, jet_names, home) -> list:
     """Every variable of the plant FMU (value references in this order)."""
     d = _dart.PlantConfig()
     J, K = tuple(joint_names), tuple(jet_names)
-    depends = ("dt", "joint_mode", "K_P_s", "K_I_s") + START
+    depends = ("dt", "joint_mode", "K_P_s", "K_I_s") + tuple(IMPERFECTIONS) + START
 
     def p(prefix, labels, t, desc, unit=None, start=0.0, **kw):
         return Group(prefix, labels, t, P, FIXED, desc, unit, start, **kw)
@@ -78,7 +108,7 @@ def plant_groups(joint_names, jet_names, home) -> list:
     def o(prefix, labels, desc, unit):
         return Group(prefix, labels, REAL, OUT, CONTINUOUS, desc, unit, initial=CALCULATED, depends=depends)
 
-    groups = [
+    groups: list = [
         p("dt", (), REAL, "physics step of DART [s]; every communication step is a multiple of it", "s",
           start=d.dt, min=1e-5, max=0.01),
         p("joint_mode", (), STRING, "joint actuation: 'ideal' (VELOCITY actuators, Assumption 1) or 'torque' "
@@ -86,6 +116,11 @@ def plant_groups(joint_names, jet_names, home) -> list:
         p("K_P_s", (), REAL, "eq. (9) gain on the joint-velocity error [1/s] (torque mode)", "1/s", start=d.K_P_s),
         p("K_I_s", (), REAL, "eq. (9) gain on the integral of the joint-velocity error [1/s2] (torque mode)",
           "1/s2", start=d.K_I_s),
+    ]
+    choices = {"fault_jet": ("",) + K, "fault_joint": ("",) + J}
+    for name, (kind, unit, desc) in IMPERFECTIONS.items():
+        groups.append(p(name, (), kind, desc, unit, start=getattr(d, name), choices=choices.get(name)))
+    groups += [
         p("I_p_B0", XYZ, REAL, "start base position, {label} component [m], inertial frame I", "m"),
         p("I_R_B0", MAT3, REAL, "start base rotation matrix I_R_B element {label} (row, column) [1]; a rotation "
           "(orthonormal within 1e-9, det +1)", "1", start=np.eye(3).ravel()),
@@ -107,7 +142,9 @@ def plant_groups(joint_names, jet_names, home) -> list:
           "rad/s"),
         o("s", J, "position of joint {label} [rad]", "rad"),
         o("ds", J, "velocity of joint {label} [rad/s]", "rad/s"),
-        o("T", K, "thrust of jet {label} [N], along its thrust axis", "N"),
+        o("T", K, "actual thrust of jet {label} [N], along its thrust axis", "N"),
+        o("T_cmd", K, "commanded thrust of jet {label} [N] (the integral of u1; equals T without a jet "
+          "imperfection)", "N"),
         o("I_p_G", XYZ, "centre of mass I_p_G (DART), {label} component [m], inertial frame I", "m"),
         o("I_v_G", XYZ, "centre-of-mass velocity I_v_G (DART), {label} component [m/s], inertial frame I", "m/s"),
     ]
@@ -128,15 +165,27 @@ def plant_groups(joint_names, jet_names, home) -> list:
     groups += [Group(f"joint_clip_count_{j}", (), INTEGER, OUT, DISCRETE, "physics steps so far in which the "
                      f"position limit of joint {j} changed its commanded velocity", start=0, initial=_layer.EXACT)
                for j in J]
+    groups += [Group(f"thrust_rate_limit_count_{k}", (), INTEGER, OUT, DISCRETE, "physics steps so far in which "
+                     f"the thrust_rate_limit changed jet {k}'s actual thrust", start=0, initial=_layer.EXACT)
+               for k in K]
+    groups += [Group(f"thrust_bound_clip_count_{k}", (), INTEGER, OUT, DISCRETE, "physics steps so far in which "
+                     f"jet {k}'s actual thrust was clipped to its bounds (reduced after a jet fault)", start=0,
+                     initial=_layer.EXACT) for k in K]
     return groups
 
 
 def start_values(start: dict, config, joint_names, jet_names) -> dict[str, float | str]:
     """FMU parameter values {variable name: value} for a start state (JetPlant.reset keywords:
     I_p_B, I_R_B, s, I_v_B, I_omega_B, ds, T; missing ones are zero, s = home is required)
-    and a PlantConfig."""
+    and a PlantConfig. The imperfection parameters are included where they differ from their
+    defaults (so a perfect plant's values are what they always were)."""
     out: dict[str, float | str] = {"dt": float(config.dt), "joint_mode": config.joint_mode,
                                    "K_P_s": float(config.K_P_s), "K_I_s": float(config.K_I_s)}
+    default = type(config)()
+    for name, (kind, _, _) in IMPERFECTIONS.items():
+        value = getattr(config, name)
+        if value != getattr(default, name):
+            out[name] = float(value) if kind == REAL else int(value) if kind == INTEGER else str(value)
     n, m = len(joint_names), len(jet_names)
     zero = {"I_p_B": np.zeros(3), "I_R_B": np.eye(3), "I_v_B": np.zeros(3), "I_omega_B": np.zeros(3),
             "ds": np.zeros(n), "T": np.zeros(m)}
@@ -180,7 +229,8 @@ class JetcubPlant(Fmi2Slave):
     # --- helpers ------------------------------------------------------------------------------
     def _config(self):
         v = self.values
-        return _dart.PlantConfig(dt=v["dt"], joint_mode=v["joint_mode"], K_P_s=v["K_P_s"], K_I_s=v["K_I_s"])
+        return _dart.PlantConfig(dt=v["dt"], joint_mode=v["joint_mode"], K_P_s=v["K_P_s"], K_I_s=v["K_I_s"],
+                                 **{name: v[name] for name in IMPERFECTIONS})
 
     def _start(self, plant) -> None:
         x = self.values
@@ -194,6 +244,7 @@ class JetcubPlant(Fmi2Slave):
         x["I_q_B"][:] = quat_from_rotation_vector(pl.skel.getPositions()[:3])
         x["I_v_B"][:], x["I_omega_B"][:] = ps.I_v_B, ps.I_omega_B
         x["s"][:], x["ds"][:], x["T"][:] = ps.s, ps.ds, ps.T
+        x["T_cmd"][:] = pl.T_cmd
         x["I_p_G"][:], x["I_v_G"][:] = pl.com(), pl.com_velocity()
         p, l = pl.jet_frames()
         for k, name in enumerate(self.jet_names):
@@ -204,6 +255,9 @@ class JetcubPlant(Fmi2Slave):
             x[f"thrust_clip_count_{name}"] = count
         for name, count in zip(pl.joint_names, pl.joint_clip_count.tolist()):
             x[f"joint_clip_count_{name}"] = count
+        for name, rl, bc in zip(self.jet_names, pl.thrust_rate_limit_count.tolist(),
+                                pl.thrust_bound_clip_count.tolist()):
+            x[f"thrust_rate_limit_count_{name}"], x[f"thrust_bound_clip_count_{name}"] = rl, bc
 
     # JetPlant has no state API: these read/write exactly what JetPlant.advance depends on.
     def _snapshot(self) -> dict:
@@ -212,7 +266,8 @@ class JetcubPlant(Fmi2Slave):
                 "velocities": [float(v) for v in pl.skel.getVelocities()], "T": [float(v) for v in pl.T],
                 "z_s": [float(v) for v in pl.z_s], "steps": int(pl.steps),
                 "rate_saturations": int(pl.rate_saturations), "world_time": float(pl.world.getTime()),
-                "clips": {name: getattr(pl, name).tolist() for name in CLIP_COUNTERS}}
+                "clips": {name: getattr(pl, name).tolist() for name in CLIP_COUNTERS},
+                "imperfections": pl.imperfection_state()}
 
     def _restore(self, snap: dict) -> None:
         pl = self.plant
@@ -225,6 +280,7 @@ class JetcubPlant(Fmi2Slave):
         pl.steps, pl.rate_saturations = int(snap["steps"]), int(snap["rate_saturations"])
         for name, dtype in CLIP_COUNTERS.items():
             setattr(pl, name, np.array(snap["clips"][name], dtype=dtype))
+        pl.set_imperfection_state(snap["imperfections"])  # after steps: a joint fault follows them
 
     # --- FMI hooks ----------------------------------------------------------------------------
     def preview(self) -> None:

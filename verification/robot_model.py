@@ -22,7 +22,14 @@ Generation steps (deterministic, cached by a hash of every input):
    inertia about its thrust axis. Its frame is the jet's parent frame composed with
    ``JetSpec.xyz``/``JetSpec.rpy``; when the parent frame is a massless frame (e.g.
    ``l_hand_dh_frame``) the jet link hangs from that frame's massive ancestor with the
-   composed pose, so the massless frame itself need not be kept.
+   composed pose, so the massless frame itself need not be kept;
+5. only with ``RobotSpec.perturbation`` (a :class:`ModelPerturbation`, default None): the robot
+   is made to differ from the nominal one, for a plant whose controller keeps the nominal
+   model — every link's mass (jets included) and inertia scaled, link CoMs moved, jets
+   mounted tilted or moved (step 4 composes the jet's pose with the tilt and the offset). The
+   perturbation is part of the spec and of its hash: a perturbed spec has its own cached URDF,
+   whose ``<jetcub>`` element carries a ``<perturbation>`` child with the perturbation as JSON.
+   Without a perturbation the file is exactly the nominal one.
 
 Units: metres, radians, kilograms, newtons, seconds.
 """
@@ -163,6 +170,120 @@ DEFAULT_JETS: tuple[JetSpec, ...] = (
 )
 
 
+def _vector3(owner: str, field_name: str, v, unit: str) -> tuple[float, float, float]:
+    """3 finite numbers as a tuple of floats, else ValueError naming ``owner`` and the field."""
+    try:
+        arr = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{owner}: field '{field_name}' = {v!r}; expected 3 finite numbers [{unit}]")
+    return tuple(float(x) for x in arr)
+
+
+@dataclass(frozen=True)
+class LinkPerturbation:
+    """A link whose centre of mass is not where the nominal model has it.
+
+    Fields:
+      link: a link with mass of the generated model (a source link such as ``chest``, or a jet
+        link ``jet_<name>``).
+      com_offset: added to the link's CoM position, in the LINK frame [m] (the inertia about the
+        CoM is unchanged).
+    """
+
+    link: str
+    com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.link, str) or not self.link:
+            raise ValueError(f"LinkPerturbation: field 'link' = {self.link!r}; expected a link name")
+        object.__setattr__(self, "com_offset", _vector3(f"LinkPerturbation '{self.link}'", "com_offset",
+                                                        self.com_offset, "m"))
+
+
+@dataclass(frozen=True)
+class JetPerturbation:
+    """A jet mounted differently from its :class:`JetSpec`.
+
+    Fields:
+      jet: a jet name of the spec.
+      tilt_deg: rotation of the whole turbine (thrust axis, inertia) about ``tilt_axis`` [deg],
+        |tilt_deg| <= 90: the jet frame becomes X_jet · Rot(tilt_axis, tilt_deg), so the thrust
+        direction a turns into Rot(tilt_axis, tilt_deg) a (by exactly tilt_deg when tilt_axis ⊥ a).
+      tilt_axis: the rotation axis in the (nominal) JET frame, a nonzero vector (stored normalized).
+      offset: added to the jet's position, in ``parent_frame`` axes [m] (like ``JetSpec.xyz``).
+    """
+
+    jet: str
+    tilt_deg: float = 0.0
+    tilt_axis: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        owner = f"JetPerturbation '{self.jet}'"
+        if not isinstance(self.jet, str) or not self.jet:
+            raise ValueError(f"JetPerturbation: field 'jet' = {self.jet!r}; expected a jet name")
+        if not _is_finite_number(self.tilt_deg) or abs(self.tilt_deg) > 90:
+            raise ValueError(f"{owner}: field 'tilt_deg' = {self.tilt_deg!r}; expected a finite angle in "
+                             "[-90, 90] deg")
+        axis = np.asarray(_vector3(owner, "tilt_axis", self.tilt_axis, "1"))
+        norm = float(np.linalg.norm(axis))
+        if norm < 1e-9:
+            raise ValueError(f"{owner}: field 'tilt_axis' = {self.tilt_axis!r}; expected a nonzero direction")
+        object.__setattr__(self, "tilt_axis", tuple(float(x) for x in axis / norm))
+        object.__setattr__(self, "tilt_deg", float(self.tilt_deg))
+        object.__setattr__(self, "offset", _vector3(owner, "offset", self.offset, "m"))
+
+    def rotation(self) -> np.ndarray:
+        """Rot(tilt_axis, tilt_deg) (3x3), in the jet frame (Rodrigues)."""
+        a = np.asarray(self.tilt_axis)
+        th = math.radians(self.tilt_deg)
+        K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+        return np.eye(3) + math.sin(th) * K + (1.0 - math.cos(th)) * K @ K
+
+
+@dataclass(frozen=True)
+class ModelPerturbation:
+    """How a (plant's) robot differs from the nominal one (step 5 of the module docstring).
+
+    Fields:
+      mass_percent: every link's mass, jets included, and its inertia (same geometry) scaled by
+        (1 + mass_percent/100) [%], in (-100, 100]: the total mass changes by exactly that
+        percentage, the links' and the robot's CoM do not move.
+      inertia_scale: every link's rotational inertia about its CoM scaled by this factor [1], > 0
+        (on top of mass_percent; masses unchanged).
+      links: :class:`LinkPerturbation` s (CoM offsets), one per link at most.
+      jets: :class:`JetPerturbation` s (tilts, position offsets), one per jet at most.
+    """
+
+    mass_percent: float = 0.0
+    inertia_scale: float = 1.0
+    links: tuple[LinkPerturbation, ...] = ()
+    jets: tuple[JetPerturbation, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not _is_finite_number(self.mass_percent) or not -100 < self.mass_percent <= 100:
+            raise ValueError(f"ModelPerturbation: field 'mass_percent' = {self.mass_percent!r}; expected a "
+                             "percentage in (-100, 100] [%]")
+        if not _is_finite_number(self.inertia_scale) or self.inertia_scale <= 0:
+            raise ValueError(f"ModelPerturbation: field 'inertia_scale' = {self.inertia_scale!r}; expected a "
+                             "finite factor > 0 [1]")
+        for name, cls, key in (("links", LinkPerturbation, "link"), ("jets", JetPerturbation, "jet")):
+            items = tuple(getattr(self, name))
+            if not all(isinstance(x, cls) for x in items):
+                raise ValueError(f"ModelPerturbation: field '{name}' = {items!r}; expected {cls.__name__} objects")
+            keys = [getattr(x, key) for x in items]
+            if len(set(keys)) != len(keys):
+                raise ValueError(f"ModelPerturbation: field '{name}' names {keys}; expected each {key} once")
+            object.__setattr__(self, name, items)
+
+    @property
+    def mass_factor(self) -> float:
+        """1 + mass_percent / 100 [1]."""
+        return 1.0 + self.mass_percent / 100.0
+
+
 @dataclass(frozen=True)
 class RobotSpec:
     """Everything the generated URDF depends on.
@@ -170,10 +291,14 @@ class RobotSpec:
     Fields:
       jets: the jets, in the order used everywhere (thrust vector T follows it).
       home: home joint positions [rad] for all of :data:`CONTROLLED_JOINTS`.
+      perturbation: None (the nominal robot), or a :class:`ModelPerturbation` that makes this
+        robot differ from the nominal one (a plant whose controller has the nominal model:
+        ``urdf_path(spec)`` for the plant, ``urdf_path(spec.nominal())`` for the controller).
     """
 
     jets: tuple[JetSpec, ...] = DEFAULT_JETS
     home: tuple[tuple[str, float], ...] = field(default_factory=lambda: tuple(HOME_POSTURE.items()))
+    perturbation: ModelPerturbation | None = None
 
     def __post_init__(self) -> None:
         names = [j.name for j in self.jets]
@@ -181,6 +306,14 @@ class RobotSpec:
             raise ValueError("RobotSpec: field 'jets' is empty; expected at least one JetSpec")
         if len(set(names)) != len(names):
             raise ValueError(f"RobotSpec: field 'jets' has duplicate names {names}; expected unique names")
+        pert = self.perturbation
+        if pert is not None:
+            if not isinstance(pert, ModelPerturbation):
+                raise ValueError(f"RobotSpec: field 'perturbation' = {pert!r}; expected None or a ModelPerturbation")
+            unknown = [jp.jet for jp in pert.jets if jp.jet not in names]
+            if unknown:
+                raise ValueError(f"RobotSpec: field 'perturbation' perturbs jets {unknown}; expected jets of the "
+                                 f"spec {names}")
         home = dict(self.home)
         if set(home) != set(CONTROLLED_JOINTS):
             missing = sorted(set(CONTROLLED_JOINTS) - set(home))
@@ -195,8 +328,15 @@ class RobotSpec:
         home = dict(self.home)
         return np.array([home[n] for n in CONTROLLED_JOINTS])
 
+    def nominal(self) -> RobotSpec:
+        """This spec without its perturbation (the robot the controller's model describes)."""
+        return dataclasses.replace(self, perturbation=None)
+
     def digest(self) -> str:
-        payload = json.dumps([[dataclasses.asdict(j) for j in self.jets], sorted(self.home)], sort_keys=True)
+        parts = [[dataclasses.asdict(j) for j in self.jets], sorted(self.home)]
+        if self.perturbation is not None:  # the nominal digest stays what it was
+            parts.append(dataclasses.asdict(self.perturbation))
+        payload = json.dumps(parts, sort_keys=True)
         return hashlib.sha256(payload.encode()).hexdigest()
 
 
@@ -208,6 +348,15 @@ def spec_from_toml(path: str | os.PathLike) -> RobotSpec:
         mass = 1.6
         [home]
         l_elbow = 0.6
+        [perturbation]            # optional: a perturbed robot (ModelPerturbation)
+        mass_percent = 5.0
+        [[perturbation.links]]
+        link = "chest"
+        com_offset = [0.01, 0.0, 0.0]
+        [[perturbation.jets]]
+        jet = "left_arm"
+        tilt_deg = 3.0
+        tilt_axis = [0.0, 1.0, 0.0]
 
     Unknown jet names or fields raise ``ValueError`` naming them.
     """
@@ -216,9 +365,10 @@ def spec_from_toml(path: str | os.PathLike) -> RobotSpec:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: not valid TOML ({exc})") from None
-    unknown_sections = set(data) - {"jets", "home"}
+    unknown_sections = set(data) - {"jets", "home", "perturbation"}
     if unknown_sections:
-        raise ValueError(f"{path}: unknown sections {sorted(unknown_sections)}; expected 'jets' and/or 'home'")
+        raise ValueError(f"{path}: unknown sections {sorted(unknown_sections)}; expected 'jets', 'home' and/or "
+                         "'perturbation'")
     jets = {j.name: j for j in DEFAULT_JETS}
     fields = {f.name for f in dataclasses.fields(JetSpec)} - {"name"}
     for name, overrides in data.get("jets", {}).items():
@@ -234,7 +384,30 @@ def spec_from_toml(path: str | os.PathLike) -> RobotSpec:
         if k not in home:
             raise ValueError(f"{path}: home.{k}: unknown joint; expected one of the 25 controlled joints")
         home[k] = v
-    return RobotSpec(jets=tuple(jets[j.name] for j in DEFAULT_JETS), home=tuple(home.items()))
+    perturbation = _perturbation_from_toml(path, data["perturbation"]) if "perturbation" in data else None
+    return RobotSpec(jets=tuple(jets[j.name] for j in DEFAULT_JETS), home=tuple(home.items()),
+                     perturbation=perturbation)
+
+
+def _perturbation_from_toml(path: Path, data: dict) -> ModelPerturbation:
+    """The [perturbation] table of a robot TOML file (see :func:`spec_from_toml`)."""
+    def entries(key: str, cls) -> tuple:
+        allowed = {f.name for f in dataclasses.fields(cls)}
+        out = []
+        for i, item in enumerate(data.get(key, [])):
+            bad = set(item) - allowed if isinstance(item, dict) else {"(not a table)"}
+            if bad:
+                raise ValueError(f"{path}: perturbation.{key}[{i}]: unknown fields {sorted(bad)}; expected some of "
+                                 f"{sorted(allowed)}")
+            out.append(cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in item.items()}))
+        return tuple(out)
+
+    allowed = {f.name for f in dataclasses.fields(ModelPerturbation)}
+    bad = set(data) - allowed
+    if bad:
+        raise ValueError(f"{path}: perturbation: unknown fields {sorted(bad)}; expected some of {sorted(allowed)}")
+    scalars = {k: v for k, v in data.items() if k not in ("links", "jets")}
+    return ModelPerturbation(**scalars, links=entries("links", LinkPerturbation), jets=entries("jets", JetPerturbation))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -315,12 +488,18 @@ def generate_urdf_text(spec: RobotSpec, source_text: str) -> str:
             frame = j.find("parent").get("link")
         return frame, X
 
+    pert = spec.perturbation
+    jet_perts = {} if pert is None else {jp.jet: jp for jp in pert.jets}
     jet_mounts = []
     for jet in spec.jets:
         link, X = pose_in_massive_ancestor(jet.parent_frame)
         X_jet = np.eye(4)
         X_jet[:3, :3] = _rpy_to_R(jet.rpy)
         X_jet[:3, 3] = jet.xyz
+        jp = jet_perts.get(jet.name)
+        if jp is not None:  # 5. the jet mounted tilted (about an axis of its frame) and moved (parent axes)
+            X_jet[:3, 3] = np.asarray(jet.xyz) + np.asarray(jp.offset)
+            X_jet[:3, :3] = X_jet[:3, :3] @ jp.rotation()
         jet_mounts.append((jet, link, X @ X_jet))
 
     # 1. freeze neck and wrist pitch/yaw at 0 (a revolute joint at 0 is its origin transform).
@@ -383,11 +562,43 @@ def generate_urdf_text(spec: RobotSpec, source_text: str) -> str:
     home = dict(spec.home)
     for jname in CONTROLLED_JOINTS:
         ET.SubElement(ext, "home", {"joint": jname, "position": _num(home[jname])})
+    if pert is not None:
+        _perturb(root, ext, pert)
 
     root.set("name", "icub_jets")
     ET.indent(root)
     return '<?xml version="1.0"?>\n<!-- generated by jetcub from icub-models ' + SOURCE_MODEL + \
         '; do not edit -->\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _perturb(root: ET.Element, ext: ET.Element, pert: ModelPerturbation) -> None:
+    """Step 5 on the generated tree: masses and inertias scaled, link CoMs moved (the jets' mounts
+    were moved in step 4); the <jetcub> extension records the jets' new masses and the perturbation."""
+    links = {l.get("name"): l for l in root.findall("link") if l.find("inertial") is not None}
+    unknown = [lp.link for lp in pert.links if lp.link not in links]
+    if unknown:
+        raise ValueError(f"ModelPerturbation: field 'links' names {unknown}; expected links with mass of the "
+                         f"generated model (e.g. {sorted(links)[:4]} ...)")
+    f_mass, f_inertia = pert.mass_factor, pert.mass_factor * pert.inertia_scale
+    offsets = {lp.link: np.asarray(lp.com_offset) for lp in pert.links}
+    for name, link in links.items():
+        inertial = link.find("inertial")
+        if f_mass != 1.0:
+            mass = inertial.find("mass")
+            mass.set("value", _num(float(mass.get("value")) * f_mass))
+        if f_inertia != 1.0:
+            inertia = inertial.find("inertia")
+            for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+                inertia.set(key, _num(float(inertia.get(key, "0")) * f_inertia))
+        if name in offsets:  # the inertial origin is in the link frame
+            origin = inertial.find("origin")
+            if origin is None:
+                origin = ET.SubElement(inertial, "origin", {"xyz": "0 0 0", "rpy": "0 0 0"})
+            xyz = np.array([float(x) for x in origin.get("xyz", "0 0 0").split()])
+            origin.set("xyz", _fmt(xyz + offsets[name]))
+    for e in ext.findall("jet"):
+        e.set("mass", _num(float(links[e.get("link")].find("inertial/mass").get("value"))))
+    ET.SubElement(ext, "perturbation", {"json": json.dumps(dataclasses.asdict(pert), sort_keys=True)})
 
 
 def cache_dir() -> Path:

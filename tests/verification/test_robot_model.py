@@ -86,3 +86,157 @@ def test_unknown_parent_frame_is_a_clear_error(tmp_path, monkeypatch):
     jets[2] = dataclasses.replace(jets[2], parent_frame="l_toe")
     with pytest.raises(ValueError, match="parent_frame' = 'l_toe'"):
         rm.urdf_path(rm.RobotSpec(jets=tuple(jets)))
+
+
+# --- model mismatch: a perturbed robot (RobotSpec.perturbation), pinocchio as the oracle ------------
+def _perturbed_model(tmp_path, monkeypatch, **kwargs):
+    from controller.model import RobotModel
+
+    monkeypatch.setenv("JETCUB_CACHE", str(tmp_path))
+    spec = rm.RobotSpec(perturbation=rm.ModelPerturbation(**kwargs))
+    path = rm.urdf_path(spec)
+    return spec, path, RobotModel(path)
+
+
+def _home_kinematics(model):
+    return model.evaluate(np.zeros(3), np.eye(3), model.home)
+
+
+def test_perturbed_total_mass_differs_by_the_stated_percentage(tmp_path, monkeypatch, model):
+    """+7 % on every link (jets included): pinocchio's total mass is 1.07 × the nominal, the CoM
+    does not move, the locked inertia scales by 1.07 too; the nominal URDF is untouched."""
+    nominal_text = rm.urdf_path().read_text()
+    spec, path, pert = _perturbed_model(tmp_path, monkeypatch, mass_percent=7.0)
+    assert pert.mass == pytest.approx(1.07 * model.mass, rel=1e-12)
+    k0, k1 = _home_kinematics(model), _home_kinematics(pert)
+    np.testing.assert_allclose(k1.I_p_G, k0.I_p_G, atol=1e-12)
+    np.testing.assert_allclose(k1.G_I_Ilock, 1.07 * k0.G_I_Ilock, rtol=1e-11, atol=1e-12)
+    jets = ET.parse(path).getroot().find("jetcub").findall("jet")
+    assert [float(j.get("mass")) for j in jets] == pytest.approx([1.07 * j.mass for j in rm.DEFAULT_JETS], rel=1e-12)
+    assert rm.urdf_path(spec.nominal()).read_text() == nominal_text  # the nominal file stays what it is
+    assert path != rm.urdf_path(spec.nominal())
+
+
+def test_perturbed_link_com_moves_the_robot_com_by_m_link_over_m_times_the_offset(tmp_path, monkeypatch, model):
+    """A 3 cm CoM offset of ``chest`` (link frame): the robot's CoM moves by m_chest/M · I_R_chest
+    · offset, mass unchanged (pinocchio's frame of the link gives I_R_chest)."""
+    offset = np.array([0.02, -0.01, 0.03])
+    _, path, pert = _perturbed_model(tmp_path, monkeypatch, links=(rm.LinkPerturbation("chest", tuple(offset)),))
+    root = ET.parse(path).getroot()
+    m_chest = float(next(l for l in root.findall("link") if l.get("name") == "chest").find("inertial/mass").get("value"))
+    k0, k1 = _home_kinematics(model), _home_kinematics(pert)
+    R_chest = model.data.oMf[model.model.getFrameId("chest")].rotation.copy()  # at k0's state
+    assert pert.mass == pytest.approx(model.mass, rel=1e-14)
+    np.testing.assert_allclose(k1.I_p_G - k0.I_p_G, m_chest / model.mass * R_chest @ offset, atol=1e-12)
+    assert np.linalg.norm(k1.I_p_G - k0.I_p_G) > 1e-3
+
+
+def test_inertia_scale_changes_the_inertia_only(tmp_path, monkeypatch, model):
+    """inertia_scale 1.3: mass and CoM unchanged, the locked inertia grows (by 0.3 × the links'
+    own rotational inertias, less than 0.3 × the total), every <inertia> element × 1.3."""
+    _, path, pert = _perturbed_model(tmp_path, monkeypatch, inertia_scale=1.3)
+    k0, k1 = _home_kinematics(model), _home_kinematics(pert)
+    assert pert.mass == pytest.approx(model.mass, rel=1e-14)
+    np.testing.assert_allclose(k1.I_p_G, k0.I_p_G, atol=1e-12)
+    d = np.linalg.eigvalsh(k1.G_I_Ilock - k0.G_I_Ilock)
+    assert d.min() > 0 and np.linalg.norm(k1.G_I_Ilock - k0.G_I_Ilock) < 0.3 * np.linalg.norm(k0.G_I_Ilock)
+    nominal = {l.get("name"): l for l in ET.parse(rm.urdf_path()).getroot().findall("link")}
+    for l in ET.parse(path).getroot().findall("link"):
+        a, b = l.find("inertial/inertia"), nominal[l.get("name")].find("inertial/inertia")
+        assert float(a.get("ixx")) == pytest.approx(1.3 * float(b.get("ixx")), rel=1e-14)
+
+
+def test_tilted_and_moved_jet(tmp_path, monkeypatch, model):
+    """left_arm tilted 4° about its frame's y axis (⊥ its thrust axis −x) and moved by 1 cm in its
+    parent frame: its thrust direction turns by exactly 4°, its point moves by the offset
+    (|Δp| = 1 cm, rotated into the world by the parent frame), the robot's CoM by m_jet/M · Δp;
+    the other jets do not change."""
+    offset = np.array([0.006, 0.0, -0.008])
+    _, path, pert = _perturbed_model(
+        tmp_path, monkeypatch, jets=(rm.JetPerturbation("left_arm", tilt_deg=4.0, tilt_axis=(0.0, 2.0, 0.0),
+                                                        offset=tuple(offset)),))
+    k0, k1 = _home_kinematics(model), _home_kinematics(pert)
+    angle = np.degrees(np.arccos(np.clip(k0.I_l_jets[0] @ k1.I_l_jets[0], -1, 1)))
+    assert angle == pytest.approx(4.0, abs=1e-9)
+    dp = k1.I_p_jets[0] - k0.I_p_jets[0]
+    assert np.linalg.norm(dp) == pytest.approx(0.01, abs=1e-12)
+    np.testing.assert_allclose(k1.I_p_G - k0.I_p_G, rm.DEFAULT_JETS[0].mass / model.mass * dp, atol=1e-12)
+    np.testing.assert_allclose(k1.I_l_jets[1:], k0.I_l_jets[1:], atol=1e-14)
+    np.testing.assert_allclose(k1.I_p_jets[1:], k0.I_p_jets[1:], atol=1e-14)
+    ext = ET.parse(path).getroot().find("jetcub")
+    assert ext.find("perturbation") is not None and ext.find("jet").get("axis") == "-1.0 0.0 0.0"
+
+
+def test_perturbation_digest_and_cache(tmp_path, monkeypatch):
+    """The perturbation is part of the spec's hash: no perturbation = the nominal digest; two
+    different perturbations, two files; the same one, the same file."""
+    monkeypatch.setenv("JETCUB_CACHE", str(tmp_path))
+    a = rm.RobotSpec(perturbation=rm.ModelPerturbation(mass_percent=5.0))
+    b = rm.RobotSpec(perturbation=rm.ModelPerturbation(mass_percent=-5.0))
+    assert a.nominal() == rm.RobotSpec() and a.nominal().digest() == rm.RobotSpec().digest()
+    assert len({a.digest(), b.digest(), rm.RobotSpec().digest()}) == 3
+    assert rm.urdf_path(a) == rm.urdf_path(rm.RobotSpec(perturbation=rm.ModelPerturbation(mass_percent=5.0)))
+    assert rm.urdf_path(a) != rm.urdf_path(b)
+    assert rm.RobotSpec(perturbation=rm.ModelPerturbation()).digest() != rm.RobotSpec().digest()
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [(lambda: rm.ModelPerturbation(mass_percent=-100.0), "field 'mass_percent' = -100.0; expected"),
+     (lambda: rm.ModelPerturbation(inertia_scale=0.0), "field 'inertia_scale' = 0.0; expected"),
+     (lambda: rm.LinkPerturbation("chest", (0.0, np.nan, 0.0)), "'chest': field 'com_offset'"),
+     (lambda: rm.JetPerturbation("left_arm", tilt_deg=120.0), "'left_arm': field 'tilt_deg' = 120.0"),
+     (lambda: rm.JetPerturbation("left_arm", tilt_axis=(0.0, 0.0, 0.0)), "field 'tilt_axis'"),
+     (lambda: rm.JetPerturbation("left_arm", offset=(0.0, 1.0)), "field 'offset'"),
+     (lambda: rm.ModelPerturbation(jets=(rm.JetPerturbation("left_arm"), rm.JetPerturbation("left_arm"))),
+      "field 'jets' names"),
+     (lambda: rm.RobotSpec(perturbation=rm.ModelPerturbation(jets=(rm.JetPerturbation("nose"),))),
+      r"perturbs jets \['nose'\]"),
+     (lambda: rm.RobotSpec(perturbation={"mass_percent": 5}), "field 'perturbation'")],
+)
+def test_bad_perturbations_name_the_field(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
+
+
+def test_unknown_perturbed_link_is_a_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setenv("JETCUB_CACHE", str(tmp_path))
+    spec = rm.RobotSpec(perturbation=rm.ModelPerturbation(links=(rm.LinkPerturbation("l_toe", (0.01, 0, 0)),)))
+    with pytest.raises(ValueError, match=r"field 'links' names \['l_toe'\]; expected links with mass"):
+        rm.urdf_path(spec)
+
+
+def test_toml_perturbation(tmp_path):
+    f = tmp_path / "robot.toml"
+    f.write_text('[perturbation]\nmass_percent = 5.0\n[[perturbation.links]]\nlink = "chest"\n'
+                 'com_offset = [0.01, 0.0, 0.0]\n[[perturbation.jets]]\njet = "left_arm"\ntilt_deg = 3.0\n')
+    spec = rm.spec_from_toml(f)
+    assert spec.perturbation == rm.ModelPerturbation(
+        mass_percent=5.0, links=(rm.LinkPerturbation("chest", (0.01, 0.0, 0.0)),),
+        jets=(rm.JetPerturbation("left_arm", tilt_deg=3.0),))
+    f.write_text('[perturbation]\nmass = 5.0\n')
+    with pytest.raises(ValueError, match=r"perturbation: unknown fields \['mass'\]"):
+        rm.spec_from_toml(f)
+
+
+def test_perturbed_plant_with_the_nominal_controller(tmp_path, monkeypatch, urdf):
+    """The plant gets the perturbed URDF (+2 % mass, a 2° tilted foot jet), the controller the
+    nominal one (run_closed_loop's ``controller_urdf``): 1 s of hover runs to the end without a
+    QP failure, and the CoM error the mismatch causes (~5 cm after 1 s: the controller has no
+    integral action on the CoM) is far above the matched loop's."""
+    from controller.params import ControllerParams
+    from controller.references import make_reference
+    from verification.closed_loop import run_closed_loop
+
+    monkeypatch.setenv("JETCUB_CACHE", str(tmp_path))
+    spec = rm.RobotSpec(perturbation=rm.ModelPerturbation(
+        mass_percent=2.0, jets=(rm.JetPerturbation("left_foot", tilt_deg=2.0, tilt_axis=(0.0, 1.0, 0.0)),)))
+    ref = make_reference("hover", np.array([0.0, 0.0, 5.0]))
+    nominal = rm.urdf_path(spec.nominal())
+    matched = run_closed_loop(nominal, ref, ControllerParams(), 1.0, record_links=False)
+    mismatched = run_closed_loop(rm.urdf_path(spec), ref, ControllerParams(), 1.0, record_links=False,
+                                 controller_urdf=nominal)
+    e0 = np.linalg.norm(matched["com_error"], axis=1).max()
+    e1 = np.linalg.norm(mismatched["com_error"], axis=1).max()
+    assert mismatched.meta["diverged"] is None and len(mismatched["t"]) == len(matched["t"]) == 101
+    assert e1 > 1e-2 > 1e3 * e0 and mismatched["qp_status"].sum() == 0
