@@ -16,6 +16,9 @@ from .campaign import FIG2_CONTROLLERS, FIG2_WINDOW, STABLE_ROT_MAX, STABLE_ROT_
 from .requirements import Verdict, error
 
 PAPER_BASELINE, FF_BASELINE, HOLD = "momentum-based", "momentum-based+ff", "hold R_d(0)"
+#: the paper's two controllers: Fig. 2 claims every one of their runs stable (our baseline variant's
+#: stability is reported, not required)
+PAPER_CONTROLLERS = ("task-based", PAPER_BASELINE)
 
 
 def _group(results: list[dict], group: str) -> tuple[list[dict], list[dict]]:
@@ -31,9 +34,14 @@ def fig2_summary(results: list[dict]) -> dict:
     """Per controller label (FIG2_CONTROLLERS) the mean and variance of the rotation-error norm over
     its runs at every (thinned) sample, the hold-R_d(0) line, and per 5 s window the means."""
     runs, bad = _group(results, "fig2")
-    out = {"n_runs": len(runs), "errors": [{"key": r["key"], "error": r["error"]} for r in bad],
-           "unstable": [r["key"] for r in runs if not r["stable"]],
-           "unstable_strict": [r["key"] for r in runs if not r["stable_strict"]], "controllers": {}, "windows": []}
+    paper = [r for r in runs if r["controller"] in PAPER_CONTROLLERS]
+    out = {"n_runs": len(paper), "n_runs_all": len(runs), "errors": [{"key": r["key"], "error": r["error"]} for r in bad],
+           "unstable": [r["key"] for r in paper if not r["stable"]],
+           "unstable_strict": [r["key"] for r in paper if not r["stable_strict"]],
+           "unstable_ff": [r["key"] for r in runs if r["controller"] == FF_BASELINE and not r["stable"]],
+           "first_tumble_ff": [r["first_tumble_t"] for r in runs if r["controller"] == FF_BASELINE
+                               and r.get("first_tumble_t") is not None],
+           "controllers": {}, "windows": []}
     for label in FIG2_CONTROLLERS:
         rs = [r for r in runs if r["controller"] == label]
         if not rs:
@@ -67,11 +75,12 @@ def _lower(windows, a: str, b: str) -> list[bool]:
 
 
 def check_fig2(fig2: dict) -> Verdict:
-    """FIG2-COMPARISON: every run stable (our 90° definition; the 20° one reported); the task-based
-    mean below the paper's baseline (h_d,ω = 0) in every window; and the comparison means
-    something: the baseline it beats tracks — it is below holding R_d(0) in every window (the
-    paper's baseline, or failing that ours with the angular feed-forward, which the task-based
-    controller must then beat too). Otherwise: fail, with the windows that break it."""
+    """FIG2-COMPARISON: every run of the paper's two controllers stable (our 90° definition; the 20°
+    one reported); the task-based mean below the paper's baseline (h_d,ω = 0) in every window; and
+    the comparison means something: the baseline it beats tracks — it is below holding R_d(0) in
+    every window (the paper's baseline, or failing that ours with the angular feed-forward, which
+    the task-based controller must then beat too, and whose runs must then all be stable).
+    Otherwise: fail, with the windows that break it."""
     rid = "FIG2-COMPARISON"
     if fig2["errors"]:
         return error(rid, f"{len(fig2['errors'])} chirp run(s) raised: {_errors_text(fig2['errors'])}", fig2)
@@ -82,8 +91,8 @@ def check_fig2(fig2: dict) -> Verdict:
     tb_vs_ff = _lower(W, "task-based", FF_BASELINE)
     mb_vs_hold = _lower(W, PAPER_BASELINE, HOLD)
     ff_vs_hold = _lower(W, FF_BASELINE, HOLD)
-    n_runs, unstable, strict = fig2["n_runs"], fig2["unstable"], fig2["unstable_strict"]
-    meaningful = all(mb_vs_hold) or (all(ff_vs_hold) and all(tb_vs_ff))
+    n_runs, unstable, strict, ff_bad = fig2["n_runs"], fig2["unstable"], fig2["unstable_strict"], fig2["unstable_ff"]
+    meaningful = all(mb_vs_hold) or (all(ff_vs_hold) and all(tb_vs_ff) and not ff_bad)
     ok = not unstable and all(tb_vs_mb) and meaningful
     nw = len(W)
     per = {k: fig2["controllers"][k]["n"] for k in FIG2_CONTROLLERS}
@@ -93,12 +102,15 @@ def check_fig2(fig2: dict) -> Verdict:
         return f"{math.degrees(min(v)):.2g}–{math.degrees(max(v)):.2g}°"
 
     var = fig2["variance"]
-    measured = (f"{n_runs - len(unstable)}/{n_runs} runs stable (< 90°; {n_runs - len(strict)}/{n_runs} under a 20° "
-                f"bound); window means: task-based {rng('task-based')}, paper's baseline {rng(PAPER_BASELINE)}, "
+    n_ff = per[FF_BASELINE]
+    tumble = (f", {len(ff_bad)} of its {n_ff} runs tumble (first at t = {min(fig2['first_tumble_ff']):.1f} s)"
+              if ff_bad and fig2["first_tumble_ff"] else (f", {len(ff_bad)} of its {n_ff} runs unstable" if ff_bad else ""))
+    measured = (f"{n_runs - len(unstable)}/{n_runs} runs of the paper's two controllers stable (< 90°; "
+                f"{n_runs - len(strict)}/{n_runs} under a 20° bound); window means: task-based {rng('task-based')}, paper's baseline {rng(PAPER_BASELINE)}, "
                 f"baseline with angular feed-forward {rng(FF_BASELINE)}, holding R_d(0) {rng(HOLD)}; task-based lower "
                 f"than the paper's baseline in {sum(tb_vs_mb)}/{nw} windows and than the feed-forward baseline in "
                 f"{sum(tb_vs_ff)}/{nw}; the paper's baseline below holding R_d(0) in {sum(mb_vs_hold)}/{nw}, the "
-                f"feed-forward baseline in {sum(ff_vs_hold)}/{nw}. Variance over the runs (time mean): task-based "
+                f"feed-forward baseline in {sum(ff_vs_hold)}/{nw}{tumble}. Variance over the runs (time mean): task-based "
                 f"{var['task-based']:.2g}, paper's baseline {var[PAPER_BASELINE]:.2g} rad² — the paper's \"variance "
                 f"wider for the task-based controller\" is {'' if fig2['variance_statement_reproduced'] else 'not '}"
                 f"reproduced ({per['task-based']} runs per controller)")
