@@ -48,8 +48,8 @@ from _common import machine_info, machine_line, write_json_atomic  # noqa: E402
 from controller import laws  # noqa: E402
 from controller.params import ControllerParams  # noqa: E402
 from controller.references import make_reference  # noqa: E402
-from verification.closed_loop import run_closed_loop  # noqa: E402
-from verification.robot_model import urdf_path  # noqa: E402
+from verification.loops.closed_loop import run_closed_loop  # noqa: E402
+from verification.robot.description import urdf_path  # noqa: E402
 
 KINDS = ("task-based", "momentum-based")
 START = np.array([0.0, 0.0, 5.0])  # [m]
@@ -68,7 +68,7 @@ def timed_run(urdf, kind: str, duration: float) -> tuple[float, np.ndarray, np.n
     laws.FlightController.step = timed
     try:
         t0 = time.perf_counter()
-        trace = run_closed_loop(urdf, make_reference("task1", START), ControllerParams(kind=kind), duration,
+        trace = run_closed_loop(urdf, make_reference("task1"), ControllerParams(kind=kind), duration,
                                 record_links=False)  # the verification loop's configuration for FIG2/STABLE runs
         wall = time.perf_counter() - t0
     finally:
@@ -86,7 +86,7 @@ def step_profile(urdf, duration: float = 3.0, top: int = 20) -> str:
 
     laws.FlightController.step = profiled
     try:
-        run_closed_loop(urdf, make_reference("task1", START), ControllerParams(), duration, record_links=False)
+        run_closed_loop(urdf, make_reference("task1"), ControllerParams(), duration, record_links=False)
     finally:
         laws.FlightController.step = step
     stats = pstats.Stats(prof, stream=io.StringIO())

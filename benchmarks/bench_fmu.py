@@ -2,8 +2,8 @@
 
 Task 1 from (0, 0, 5) m, DART at 1 kHz, controller at 100 Hz, Gauss-Seidel, both controller
 kinds. Per kind, ``--repeats`` interleaved rounds (default 5), each: the in-process loop
-(verification.closed_loop.run_closed_loop), the controller FMU with the in-process plant and the
-controller + plant FMUs (verification.cosim.run_cosim), the trace without link poses in all three.
+(verification.loops.closed_loop.run_closed_loop), the controller FMU with the in-process plant and the
+controller + plant FMUs (verification.loops.cosim.run_cosim), the trace without link poses in all three.
 Each round gives the throughput ratios FMU / direct (= wall direct / wall FMU, the same round, so
 a slow phase of a shared machine hits both); the output gives their min / median / max over the
 rounds, the real-time factors (median), and the controller FMU's ratio and overhead per control
@@ -34,9 +34,9 @@ from _common import machine_info, machine_line, write_json_atomic  # noqa: E402
 from controller.params import ControllerParams  # noqa: E402
 from controller.references import make_reference  # noqa: E402
 from fmus.build import build_all  # noqa: E402
-from verification.closed_loop import loop_setup, run_closed_loop  # noqa: E402
-from verification.cosim import ControllerFmu, run_cosim  # noqa: E402
-from verification.robot_model import urdf_path  # noqa: E402
+from verification.loops.closed_loop import loop_setup, run_closed_loop  # noqa: E402
+from verification.loops.cosim import ControllerFmu, run_cosim  # noqa: E402
+from verification.robot.description import urdf_path  # noqa: E402
 
 
 def _timed(fn) -> float:
@@ -59,7 +59,7 @@ def main() -> int:
     info = machine_info()
     print(machine_line(info))
     urdf = urdf_path()
-    ref = make_reference("task1", np.array([0.0, 0.0, 5.0]))
+    ref = make_reference("task1")
     results = {}
     with tempfile.TemporaryDirectory(prefix="jetcub_bench_fmu_") as tmp:
         t_build = _timed(lambda: build_all(urdf, tmp))

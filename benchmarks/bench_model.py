@@ -45,7 +45,7 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 from controller.model import RobotModel  # noqa: E402
-from verification.robot_model import urdf_path  # noqa: E402
+from verification.robot.description import urdf_path  # noqa: E402
 
 SEED = 20240611
 N_STATES = 100

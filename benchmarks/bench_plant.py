@@ -72,7 +72,7 @@ if str(ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 
 from plant.dart_plant import JetPlant, PlantConfig  # noqa: E402
-from verification.robot_model import urdf_path  # noqa: E402
+from verification.robot.description import urdf_path  # noqa: E402
 
 MODES = ("ideal", "torque")
 START = np.array([0.0, 0.0, 5.0])  # I_p_B of the trimmed start state [m]

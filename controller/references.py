@@ -69,7 +69,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .frames import R_to_rpy, rpy_to_R
-from .paper import (CHIRP_AMPLITUDE, CHIRP_F0, CHIRP_K, FLIGHT_PITCH, FLIGHT_SPEED, MANOEUVRE_DURATION,  # noqa: F401
+from .paper import (CHIRP_AMPLITUDE, CHIRP_F0, CHIRP_K, FLIGHT_PITCH, FLIGHT_SPEED, HOVER_HEIGHT,  # noqa: F401
+                    MANOEUVRE_DURATION,
                     TASK1_AMPLITUDE, TASK1_FREQUENCY, TASK1_YAW_RATE, TASK2_YAW_CHANGE, TASK2_YAW_DELAY, TASK3_TURN)
 
 # ---------------------------------------------------------------------------------------------
@@ -559,9 +560,16 @@ DEFAULT_RPY0: dict[str, tuple[float, float, float]] = {
 }
 
 
-def make_reference(name: str, I_p_G0, rpy0=None) -> Reference:
-    """The reference ``name`` (one of REFERENCES) starting with the CoM at I_p_G0 [m] and the
-    scenario attitude rpy0 [rad] (default DEFAULT_RPY0[name]: zeros, (0, -60°, 0) for task2/3)."""
+#: the CoM start point of every scenario [m], inertial frame: hovering at the paper's height
+#: (Sec. IV C: "hovering at 5 m from the ground") above the origin
+START_POINT = (0.0, 0.0, HOVER_HEIGHT)
+
+
+def make_reference(name: str, I_p_G0=None, rpy0=None) -> Reference:
+    """The reference ``name`` (one of REFERENCES) starting with the CoM at I_p_G0 [m] (default
+    START_POINT) and the scenario attitude rpy0 [rad] (default DEFAULT_RPY0[name]: zeros,
+    (0, -60°, 0) for task2/3)."""
     if name not in REFERENCES:
         raise ValueError(f"unknown reference {name!r}; valid names: {', '.join(sorted(REFERENCES))}")
+    I_p_G0 = np.array(START_POINT) if I_p_G0 is None else I_p_G0
     return REFERENCES[name](I_p_G0, DEFAULT_RPY0[name] if rpy0 is None else rpy0)

@@ -13,7 +13,7 @@ Parameters (fixed): dt [s] physics step, joint_mode ('ideal' | 'torque'), K_P_s,
   and the start state (the keyword arguments of JetPlant.reset): I_p_B0_{x,y,z},
   I_R_B0_{11..33} (row-major rotation matrix: exact, no quaternion round trip), I_v_B0_*,
   I_omega_B0_*, s0_<joint>, ds0_<joint>, T0_<jet>. A master that wants the trimmed start of the
-  in-process loop computes it there (verification.closed_loop) and sets these.
+  in-process loop computes it there (verification.loops.closed_loop) and sets these.
 Inputs: u1_<jet> = dT/dt [N/s], u2_<joint> = ds*/dt [rad/s], held over the communication step.
 Outputs (the state at the communication point, paper convention, inertial frame I):
   I_p_B_*, I_q_B_{x,y,z,w} (w >= 0), I_R_B_{11..33}, I_v_B_*, I_omega_B_*, s_<joint>,

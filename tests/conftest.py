@@ -21,7 +21,7 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 @pytest.fixture(scope="session")
 def urdf():
-    from verification.robot_model import urdf_path
+    from verification.robot.description import urdf_path
 
     return urdf_path()
 

@@ -38,7 +38,7 @@ class UsageError(ValueError):
 
 
 def _spec(args):
-    from .robot_model import RobotSpec, spec_from_toml
+    from verification.robot.description import RobotSpec, spec_from_toml
 
     robot = getattr(args, "robot", None)
     try:
@@ -53,7 +53,7 @@ def model_info(spec) -> dict:
     from controller.model import RobotModel
     from plant.dart_plant import JetPlant
 
-    from .robot_model import urdf_path
+    from verification.robot.description import urdf_path
 
     urdf = urdf_path(spec)
     plant = JetPlant(urdf)
@@ -113,7 +113,7 @@ def simulate_hover(spec, duration: float, joint_mode: str) -> dict:
     """Open loop: trim thrusts at the home posture, joints held, no controller."""
     from plant.dart_plant import JetPlant, PlantConfig
 
-    from .robot_model import urdf_path
+    from verification.robot.description import urdf_path
 
     plant = JetPlant(urdf_path(spec), PlantConfig(joint_mode=joint_mode))
     trim = plant.trim(I_p_B=np.array([0.0, 0.0, 5.0]))
@@ -142,19 +142,18 @@ def simulate_scenario(spec, scenario: str, controller: str, joint_mode: str, dur
     from controller.references import make_reference
     from plant.dart_plant import PlantConfig
 
-    from .closed_loop import run_closed_loop
-    from .robot_model import urdf_path
-    from .campaign import START
-    from .scenarios import DURATIONS, scenario_figures
+    from verification.loops.closed_loop import run_closed_loop
+    from verification.robot.description import urdf_path
+    from verification.requirements.figures import DURATIONS, scenario_figures
 
     duration = DURATIONS[scenario] if duration is None else duration
-    ref = make_reference(scenario, np.array(START))
+    ref = make_reference(scenario)
     params = ControllerParams(kind=controller)
     if fmu:
         import tempfile
 
-        from .cosim import run_cosim
-        from .fmu_check import build
+        from verification.loops.cosim import run_cosim
+        from verification.requirements.fmu_checks import build
 
         fmu_dir = out / "fmus" if out is not None else Path(tempfile.mkdtemp(prefix="jetcub-fmus-"))
         controller_fmu = next(p for p in build(fmu_dir) if p.name == "JetcubController.fmu")
@@ -179,8 +178,10 @@ def simulate_scenario(spec, scenario: str, controller: str, joint_mode: str, dur
     if out is not None:
         from reports.mcap_writer import write_mcap
 
+        from verification.lemma1.sampled import annotate
+
         trace.meta["figures"] = result["figures"]
-        trace.save(out / f"{scenario}.npz")
+        annotate(trace).save(out / f"{scenario}.npz")
         result["trace"] = str(out / f"{scenario}.npz")
         result["mcap"] = str(write_mcap(trace, out / f"{scenario}.mcap", urdf_path=urdf_path(spec)))
     return result
@@ -201,7 +202,7 @@ def _print_figures(result: dict) -> None:
 
 
 def _write_json(path: Path, obj: dict) -> None:
-    from .robot_model import atomic_write_text
+    from verification.robot.description import atomic_write_text
 
     atomic_write_text(path, json.dumps(obj, indent=2) + "\n")
 
@@ -212,7 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     model = sub.add_parser("model", help="the robot model").add_subparsers(dest="action", required=True)
     info = model.add_parser("info", help="mass, joints, jets and the home-posture trim")
-    info.add_argument("--robot", metavar="FILE.toml", help="override jets/home posture (see verification/robot_model.py)")
+    info.add_argument("--robot", metavar="FILE.toml", help="override jets/home posture (see verification/robot/description.py)")
     info.add_argument("--json", action="store_true", help="print JSON instead of tables")
 
     sim = sub.add_parser("simulate", help="simulate a scenario")
@@ -323,8 +324,8 @@ def _run(args) -> int:
             print(f"wrote {out / (args.scenario + '.json')}")
         return STATUS_EXIT[result.get("status", "pass" if result["passed"] else "fail")]
     if args.command == "verify":
-        from .campaign import default_workers
-        from .verify import print_summary, run_verify
+        from verification.pipeline.campaign import default_workers
+        from verification.pipeline.verify import print_summary, run_verify
 
         _positive_int("--jobs", args.jobs)
         doc = run_verify(args.out, quick=args.quick, jobs=args.jobs or default_workers(), seed=args.seed,
@@ -351,7 +352,7 @@ def _run(args) -> int:
         print(f"wrote {path}")
         return EXIT_OK
     if args.command == "explore":
-        from .explore import run_explore
+        from verification.search.explore import run_explore
 
         _positive_int("--examples", args.examples)
         summary = run_explore(args.examples, Path(args.out), seed=args.seed)
@@ -361,8 +362,7 @@ def _run(args) -> int:
         print(f"wrote {Path(args.out) / 'summary.json'}, {summary['cases']}")
         return STATUS_EXIT[summary["status"]]
     if args.command == "fmu":
-        from . import fmu_check
-
+        from verification.requirements import fmu_checks as fmu_check
         if args.action == "build":
             for path in fmu_check.build(Path(args.out)):
                 print(f"wrote {path}")

@@ -23,4 +23,4 @@ def fmu_paths(urdf, tmp_path_factory):
 def task1():
     import numpy as np
 
-    return make_reference("task1", np.array(START))
+    return make_reference("task1")

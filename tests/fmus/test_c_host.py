@@ -1,8 +1,8 @@
 """The FMUs in a plain C host: a C program (compiled here) dlopens each FMU's binary with no Python
 in its process, no LD_PRELOAD, no PYTHONPATH, no PYTHONHOME and no VIRTUAL_ENV. The shim loads the
 interpreter library and starts the environment recorded at build (fmus/build.py); the C host flies
-1 s of Task 1 with both FMUs (Gauss-Seidel, as verification.cosim) and every recorded output equals
-verification.cosim.run_cosim (fmpy, in this process) bit for bit. A missing environment, package
+1 s of Task 1 with both FMUs (Gauss-Seidel, as verification.loops.cosim) and every recorded output equals
+verification.loops.cosim.run_cosim (fmpy, in this process) bit for bit. A missing environment, package
 or library gives NULL from fmi2Instantiate and a logged message naming it, never a crash.
 Real FMUs, DART, pinocchio and OSQP: no mocks."""
 
@@ -22,8 +22,8 @@ from fmpy import read_model_description
 from controller.params import ControllerParams
 from fmus.build import ENV_LIBPYTHON, ENV_PYTHON, PYTHON_RECORD
 from fmus.plant_fmu import start_values
-from verification.closed_loop import loop_setup
-from verification.cosim import MAT3, XYZ, FmuInstance, controller_parameters, run_cosim, var_names
+from verification.loops.closed_loop import loop_setup
+from verification.loops.cosim import MAT3, XYZ, FmuInstance, controller_parameters, run_cosim, var_names
 
 FMI2_INSTANTIATE_NULL = 3  # the C host's exit code when fmi2Instantiate returned NULL
 DURATION = 1.0
@@ -311,7 +311,7 @@ def test_c_host_flies_both_fmus_bit_identical_to_fmpy(urdf, fmu_paths, extracted
     J, K = list(setup.model.joint_names), [j.name for j in setup.model.jets]
     (_, cmd), (_, pmd) = extracted["controller"], extracted["plant"]
     cv, pv = ({v.name: v.valueReference for v in md.modelVariables} for md in (cmd, pmd))
-    # the start values verification.cosim's ControllerFmu and PlantFmu set
+    # the start values verification.loops.cosim's ControllerFmu and PlantFmu set
     ctrl_values = controller_parameters(setup.model, setup.params, task1, "matrix", setup.schedule is not None)
     plant_values = start_values(setup.start, setup.plant.config, J, K)
     measured = (var_names("I_p_B", XYZ) + var_names("I_R_B", MAT3) + var_names("I_v_B", XYZ)

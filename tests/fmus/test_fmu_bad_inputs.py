@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from controller.params import ControllerParams
-from verification.closed_loop import loop_setup
-from verification.cosim import ControllerFmu, FmuError, FmuInstance, PlantFmu
+from verification.loops.closed_loop import loop_setup
+from verification.loops.cosim import ControllerFmu, FmuError, FmuInstance, PlantFmu
 
 FMI2_ERROR = 3
 H = 0.01
@@ -26,7 +26,7 @@ def setup(urdf, task1_module):
 def task1_module():
     from controller.references import make_reference
 
-    return make_reference("task1", np.array([0.0, 0.0, 5.0]))
+    return make_reference("task1")
 
 
 def controller(fmu_paths, setup, reference, **extra):

@@ -14,7 +14,7 @@ from fmpy import read_model_description
 
 from controller.params import ControllerParams
 from fmus.build import source_hash
-from verification.fmu_check import check_all, check_fmu
+from verification.requirements.fmu_checks import check_all, check_fmu
 
 
 def test_both_validators_report_no_problems(fmu_paths):
@@ -115,7 +115,7 @@ def test_every_diagnostics_field_is_an_fmu_output(descriptions):
     from controller.laws import Diagnostics
     from controller.model import RobotModel
     from fmus.controller_fmu import DIAGNOSTICS, diagnostic_labels
-    from verification.robot_model import urdf_path
+    from verification.robot.description import urdf_path
 
     model = RobotModel(urdf_path())
     joints, jets = model.joint_names, [j.name for j in model.jets]
@@ -130,9 +130,9 @@ def test_every_diagnostics_field_is_an_fmu_output(descriptions):
 
 
 def test_jetcub_fmu_build_and_check_functions(tmp_path):
-    """``jetcub fmu build`` / ``jetcub fmu check`` (verification.fmu_check.build / check): both
+    """``jetcub fmu build`` / ``jetcub fmu check`` (verification.requirements.fmu_checks.build / check): both
     FMUs and the SSP written atomically (no temporary file left), no problems found."""
-    from verification.fmu_check import build, check
+    from verification.requirements.fmu_checks import build, check
 
     paths = build(tmp_path)
     assert [p.name for p in paths] == ["JetcubController.fmu", "JetcubPlant.fmu", "JetcubLoop.ssp"]

@@ -1,4 +1,4 @@
-"""FMU in the loop vs the direct controller call (verification.closed_loop.run_closed_loop):
+"""FMU in the loop vs the direct controller call (verification.loops.closed_loop.run_closed_loop):
 real FMUs through fmpy, real DART, pinocchio and OSQP."""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ import numpy as np
 
 from controller.params import ControllerParams
 from controller.references import make_reference
-from verification.closed_loop import run_closed_loop
-from verification.cosim import run_cosim
+from verification.loops.closed_loop import run_closed_loop
+from verification.loops.cosim import run_cosim
 
 START = (0.0, 0.0, 5.0)
 
@@ -55,7 +55,7 @@ def test_both_fmus_in_the_loop_equal_direct_call_1s(urdf, fmu_paths, task1):
 def test_posture_schedule_and_momentum_controller_through_the_fmu(urdf, fmu_paths):
     """Task 2 starts at pitch -60 deg: trimmed posture and the scheduled s_r, reproduced by the
     FMU's posture_schedule parameter; and the momentum-based law."""
-    ref = make_reference("task2", np.array(START))
+    ref = make_reference("task2")
     for params in (ControllerParams(), ControllerParams(kind="momentum-based")):
         direct = run_closed_loop(urdf, ref, params, 0.3, record_links=False)
         assert direct.meta["posture_trimmed"]

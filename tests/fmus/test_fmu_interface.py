@@ -1,4 +1,4 @@
-"""The controller-FMU contract (verification.fmu_interface, docs/fmu-interface.md).
+"""The controller-FMU contract (verification.requirements.fmu_interface, docs/fmu-interface.md).
 
 The shipped JetcubController.fmu and the foreign example examples/pd_hover_controller conform;
 variants of the example that break the contract (a missing input, a wrong unit, another step
@@ -22,8 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from verification import fmu_interface as fi
-
+from verification.requirements import fmu_interface as fi
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "pd_hover_controller"
 START = np.array([0.0, 0.0, 5.0])  # [m] the suite's hover point
@@ -87,7 +86,7 @@ def test_contract_covers_every_shipped_diagnostic():
     """Every diagnostic output group of the shipped controller is in the contract, with the same
     type, unit and labels; every Trace row Lemma 1 reads is an optional output row."""
     from fmus.controller_fmu import DIAGNOSTICS, JETS, JOINTS
-    from verification.lemma1_loop import ROWS
+    from verification.lemma1.sampled import ROWS
 
     by_prefix = {s.prefix: s for s in fi.OPTIONAL_OUTPUTS}
     for _field, prefix, labels, type_, unit, _desc, _start in DIAGNOSTICS:
@@ -104,7 +103,7 @@ def test_contract_covers_every_shipped_diagnostic():
 def test_every_requirement_has_its_needs():
     """The contract says, for every registered requirement, what it needs; the registry's own
     ``needs`` (what marks it n/a) are among the rows the contract names."""
-    from verification.requirements import REQUIREMENTS
+    from verification.requirements.registry import REQUIREMENTS
 
     assert {r.id for r in REQUIREMENTS} == set(fi.REQUIREMENT_NEEDS)
     for r in REQUIREMENTS:
@@ -124,7 +123,7 @@ def test_shipped_controller_conforms(shipped_fmu, names):
 
 
 def test_example_conforms_and_is_valid(example_fmu, names):
-    from verification.fmu_check import check_fmu
+    from verification.requirements.fmu_checks import check_fmu
 
     assert fi.check_interface(example_fmu, *names) == []
     assert check_fmu(example_fmu) == []  # fmpy validate_fmu and fmutool -check

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from controller.params import ControllerParams
-from verification.cosim import run_cosim
-from verification.ssp import loop_connections, run_ssp_libcosim, write_loop_ssp
+from verification.loops.cosim import run_cosim
+from verification.loops.ssp import loop_connections, run_ssp_libcosim, write_loop_ssp
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
@@ -24,7 +24,7 @@ STEPS = 100  # 1 s at 100 Hz
 def ssp(urdf, fmu_paths, tmp_path_factory):
     from controller.references import make_reference
 
-    ref = make_reference("task1", np.array([0.0, 0.0, 5.0]))
+    ref = make_reference("task1")
     return write_loop_ssp(fmu_paths["controller"], fmu_paths["plant"], urdf, ref, duration=STEPS * 0.01,
                           out=tmp_path_factory.mktemp("ssp") / "JetcubLoop.ssp"), ref
 

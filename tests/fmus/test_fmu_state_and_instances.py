@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from controller.params import ControllerParams
-from verification.closed_loop import loop_setup
-from verification.cosim import ControllerFmu, PlantFmu
+from verification.loops.closed_loop import loop_setup
+from verification.loops.cosim import ControllerFmu, PlantFmu
 
 H = 0.01
 
@@ -109,7 +109,7 @@ def test_a_tunable_change_takes_effect_at_the_next_step(urdf, fmu_paths, task1):
     place: the FMU equals a FlightController with the new gain that continues the same QP solver
     (its OSQP history matters at the 1e-12 level, see fmus/controller_fmu.py)."""
     from controller.laws import FlightController, Measurement
-    from verification.closed_loop import to_refpoint
+    from verification.loops.closed_loop import to_refpoint
 
     ctrl, plant, setup = open_loop(urdf, fmu_paths, task1, ControllerParams(), 1.0)
     direct = FlightController(setup.model, setup.params)
@@ -133,7 +133,7 @@ def test_a_tunable_change_takes_effect_at_the_next_step(urdf, fmu_paths, task1):
 
 @pytest.mark.parametrize("name", ["controller", "plant"])
 def test_deserializing_garbage_is_an_error_not_a_crash(urdf, fmu_paths, task1, name):
-    from verification.cosim import FmuError
+    from verification.loops.cosim import FmuError
 
     ctrl, plant, _ = open_loop(urdf, fmu_paths, task1, ControllerParams(), 0.1)
     with ctrl, plant:

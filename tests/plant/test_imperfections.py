@@ -86,7 +86,7 @@ def test_closed_loop_with_imperfections_explicitly_zero_is_bit_identical(urdf):
     after the end of the run."""
     from controller.params import ControllerParams
     from controller.references import make_reference
-    from verification.closed_loop import run_closed_loop
+    from verification.loops.closed_loop import run_closed_loop
 
     ref = make_reference("task1", START["I_p_B"])
     configs = [PlantConfig(), PlantConfig(**ALL_ZERO),

@@ -8,15 +8,14 @@ import pytest
 from controller.params import ControllerParams
 from controller.references import make_reference
 from plant.dart_plant import PlantConfig
-from verification.closed_loop import run_closed_loop
+from verification.loops.closed_loop import run_closed_loop
 
-START = np.array([0.0, 0.0, 5.0])
 
 
 @pytest.mark.parametrize("mode", ["ideal", "torque"])
 @pytest.mark.parametrize("kind", ["task-based", "momentum-based"])
 def test_hover_3s(urdf, kind, mode):
-    trace = run_closed_loop(urdf, make_reference("hover", START), ControllerParams(kind=kind), 3.0,
+    trace = run_closed_loop(urdf, make_reference("hover"), ControllerParams(kind=kind), 3.0,
                             PlantConfig(joint_mode=mode))
     com = np.linalg.norm(trace["com_error"], axis=1)
     assert com.max() < 0.01, com.max()
@@ -28,7 +27,7 @@ def test_short_task1_meets_task1_figures(urdf):
     """Task 1 over its first 3 s: CoM error < 0.06 m throughout, rotation-error RMS <= 5° after
     2 s, bounds |u1| <= 100 N/s, |u2| <= 45 °/s, 0 <= T <= T_max, no NaN, no QP failure."""
     params = ControllerParams()
-    trace = run_closed_loop(urdf, make_reference("task1", START), params, 3.0)
+    trace = run_closed_loop(urdf, make_reference("task1"), params, 3.0)
     com = np.linalg.norm(trace["com_error"], axis=1)
     rot = np.degrees(trace["rot_error"])
     assert com.max() < 0.06, com.max()
@@ -42,7 +41,7 @@ def test_short_task1_meets_task1_figures(urdf):
     assert np.isnan(trace["eq20_residual_w_held"][0]) and np.all(np.isfinite(trace["eq20_residual_w_held"][1:]))
     # (23) V̇ = −c1 bᵀPb − c0 aᵀPa <= 0 at every step. (22) with the measured ω̃ differs from
     # (23) by the closed-loop residual of (15) (relative gap 2e-6 .. 1e-4 here); checking V along
-    # trajectories against the residual allowance is L1-CLOSED-LOOP (verification.lemma1_loop).
+    # trajectories against the residual allowance is L1-CLOSED-LOOP (verification.lemma1.sampled).
     assert np.all(trace["Vdot_closed"] <= 0)
     assert np.all(np.isfinite(trace["V"])) and np.all(trace["eq15_residual"] < 1e-2)
 
@@ -52,8 +51,8 @@ def test_short_task1_meets_task1_figures(urdf):
 def test_closed_loop_is_deterministic(urdf, scenario, kind):
     """Every scenario, both controllers: the same configuration gives the same numbers, bit for
     bit, in every row (but the measured OSQP wall time)."""
-    a = run_closed_loop(urdf, make_reference(scenario, START), ControllerParams(kind=kind), 0.3, record_links=False)
-    b = run_closed_loop(urdf, make_reference(scenario, START), ControllerParams(kind=kind), 0.3, record_links=False)
+    a = run_closed_loop(urdf, make_reference(scenario), ControllerParams(kind=kind), 0.3, record_links=False)
+    b = run_closed_loop(urdf, make_reference(scenario), ControllerParams(kind=kind), 0.3, record_links=False)
     assert set(a.rows) == set(b.rows)
     for key in sorted(set(a.rows) - {"qp_solve_time_s"}):
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
@@ -61,4 +60,4 @@ def test_closed_loop_is_deterministic(urdf, scenario, kind):
 
 def test_period_must_be_a_multiple_of_dt(urdf):
     with pytest.raises(ValueError, match="integer multiple"):
-        run_closed_loop(urdf, make_reference("hover", START), ControllerParams(period=0.0105), 0.1)
+        run_closed_loop(urdf, make_reference("hover"), ControllerParams(period=0.0105), 0.1)

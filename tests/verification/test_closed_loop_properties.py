@@ -8,7 +8,7 @@ I_R_B(0) = R_off R_d, at the home posture with the thrusts trimmed at that attit
 
 Measured at this commit: the V property holds wherever it was checked (worst
 (V_{k+1} − V_k)/max(1, V_k) over assumption-holding steps: 6.4e-14 in the property's 10 examples,
-at zero offset where V is rounding; 1.2e-13 in ``python -m verification.falsify run --examples 60
+at zero offset where V is rounding; 1.2e-13 in ``python -m verification.search.falsify run --examples 60
 --seed 0``, offsets up to 30°). Lemma 1's premises rarely hold at a tilted start (inputs at their
 bounds, or the (20) residual above its 0.05 tolerance), so most of those steps are not checked.
 One counterexample is pinned as a strict xfail (it turns into a failure once fixed): the robot
@@ -33,12 +33,12 @@ from controller.references import make_reference
 from plant.dart_plant import bounded_least_squares
 from reports.bundle import bundle_from_dict
 from reports.trace import Trace
-from verification.cosim import run_cosim
-from verification.falsify import (START, TARGETS, case_inputs, closed_loop_measures, exploration_bundle,
+from verification.loops.cosim import run_cosim
+from verification.search.falsify import (TARGETS, case_inputs, closed_loop_measures, exploration_bundle,
                                   exploration_traces, replay, run_falsify)
-from verification.lemma1_loop import lemma1_steps
-from verification.reduced_loop import axis_angle_to_R
-from verification.strategies import gains, unit_vectors
+from verification.lemma1.sampled import lemma1_steps
+from verification.lemma1.reduced_loop import axis_angle_to_R
+from verification.search.strategies import gains, unit_vectors
 
 MAX_OFFSET = math.radians(15.0)
 HORIZON = 2.0
@@ -56,7 +56,7 @@ def controller_fmu(urdf, tmp_path_factory):
 
 def fly_tilted(urdf, model, fmu, axis, angle, c0, c1):
     """(trace, I_R_B(0)) of one 2 s hover with the FMU from a start rotated by angle about axis."""
-    ref = make_reference("hover", np.array(START))
+    ref = make_reference("hover")
     I_R_B0 = axis_angle_to_R(np.asarray(axis, dtype=float), angle) @ ref.sample(0.0).I_R_d
     # s = home: loop_setup trims the thrusts at this attitude but keeps the posture (without s it
     # would search a hovering posture, seconds per attitude; a tilted home posture need not hover)
@@ -85,7 +85,7 @@ def test_tilted_starts_stay_bounded_and_V_decreases(urdf, model, controller_fmu)
     """Property (``ci`` profile, 8 examples + 2 explicit): every run is bounded (no divergence,
     no QP failure, finite, rotation error <= initial + 5°, CoM error < 0.5 m) and V rises over no
     checked control period more than its measured premise residuals allow (L1-CLOSED-LOOP's check,
-    verification.lemma1_loop). Across the examples some periods must be informative (Lemma 1
+    verification.lemma1.sampled). Across the examples some periods must be informative (Lemma 1
     predicts a decrease the residuals cannot mask: the V check is not vacuous)."""
     seen = []
 
@@ -119,7 +119,7 @@ def test_tilted_starts_stay_bounded_and_V_decreases(urdf, model, controller_fmu)
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "falsified (verification.falsify): 15° about the horizontal axis (1, -1, 0)/√2 at the home "
+    "falsified (verification.search.falsify): 15° about the horizontal axis (1, -1, 0)/√2 at the home "
     "posture, c0 = c1 = 50, FMU in the loop: the robot tumbles, rotation error 15° -> 90° at t = 1.12 s, "
     "max 179.4°, CoM error 4.25 m at 2 s. The start trim has left_arm at T = 0 (its lower limit) and an "
     "input bound is active at every step (Lemma 1's premises never hold). Also at the four corners of "
@@ -208,7 +208,7 @@ def test_run_falsify_files_schema_and_bit_for_bit_replay(tmp_path):
 
 def test_falsify_with_the_fmu_gives_the_direct_loop_bit_for_bit(tmp_path, controller_fmu):
     inputs = case_inputs(np.array([0.6, 0.8, 0.0]), math.radians(20.0), 41.0, 63.0)
-    from verification.falsify import evaluate_case
+    from verification.search.falsify import evaluate_case
 
     direct, _ = evaluate_case(inputs, record_links=False)
     fmu, _ = evaluate_case(dict(inputs, loop="fmu", controller_fmu=str(controller_fmu)), record_links=False)

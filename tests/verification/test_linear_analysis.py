@@ -1,4 +1,4 @@
-"""Linear analysis of the reduced attitude loop (verification/linear_analysis.py): the linear
+"""Linear analysis of the reduced attitude loop (verification/lemma1/linear.py): the linear
 model against the numerical Jacobian of the nonlinear loop (the shipped law), against
 python-control's ``linearize``, against the closed-form per-axis polynomial, and a small-error
 nonlinear trajectory against the linear one (scipy.linalg.expm)."""
@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from verification import linear_analysis as la
+from verification.lemma1 import linear as la
 from controller.frames import quat_xyzw_to_R
-from verification.reduced_loop import ReducedCase, inertia_near, robot_inertia, simulate, uniform_rotation_from
+from verification.lemma1.reduced_loop import ReducedCase, inertia_near, robot_inertia, simulate, uniform_rotation_from
 
 I_ROBOT = robot_inertia()
 # a non-diagonal inertia with well separated eigenvalues

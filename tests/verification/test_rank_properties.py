@@ -8,8 +8,8 @@ import numpy as np
 from hypothesis import given
 
 from controller.laws import Measurement
-from verification.explore import RANK_RATIO_MIN, SV_JW_MIN, evaluate_rank
-from verification.strategies import flight_states
+from verification.search.explore import RANK_RATIO_MIN, SV_JW_MIN, evaluate_rank
+from verification.search.strategies import flight_states
 
 
 def test_rank_conditions_near_home(model):

@@ -1,4 +1,4 @@
-"""The reduced attitude loop (17)+(18) of Lemma 1 and its checks (verification/reduced_loop.py),
+"""The reduced attitude loop (17)+(18) of Lemma 1 and its checks (verification/lemma1/reduced_loop.py),
 on the shipped control-law functions (controller.laws), scipy's DOP853 and the analytic Task 1
 reference. Every check here can fail: the "power" tests show a failing case for each."""
 
@@ -12,9 +12,9 @@ import pytest
 from hypothesis import given
 
 from controller.frames import quat_xyzw_to_R, skew
-from verification import reduced_loop as rl
-from verification.explore import replay, run_explore
-from verification.strategies import reduced_cases
+from verification.lemma1 import reduced_loop as rl
+from verification.search.explore import replay, run_explore
+from verification.search.strategies import reduced_cases
 
 I_ROBOT = rl.robot_inertia()
 

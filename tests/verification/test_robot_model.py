@@ -8,9 +8,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from verification import robot_model as rm
-
-
+from verification.robot import description as rm
 def test_generated_urdf_structure(urdf):
     root = ET.parse(urdf).getroot()
     movable = [j.get("name") for j in root.findall("joint") if j.get("type") != "fixed"]
@@ -226,12 +224,12 @@ def test_perturbed_plant_with_the_nominal_controller(tmp_path, monkeypatch, urdf
     integral action on the CoM) is far above the matched loop's."""
     from controller.params import ControllerParams
     from controller.references import make_reference
-    from verification.closed_loop import run_closed_loop
+    from verification.loops.closed_loop import run_closed_loop
 
     monkeypatch.setenv("JETCUB_CACHE", str(tmp_path))
     spec = rm.RobotSpec(perturbation=rm.ModelPerturbation(
         mass_percent=2.0, jets=(rm.JetPerturbation("left_foot", tilt_deg=2.0, tilt_axis=(0.0, 1.0, 0.0)),)))
-    ref = make_reference("hover", np.array([0.0, 0.0, 5.0]))
+    ref = make_reference("hover")
     nominal = rm.urdf_path(spec.nominal())
     matched = run_closed_loop(nominal, ref, ControllerParams(), 1.0, record_links=False)
     mismatched = run_closed_loop(rm.urdf_path(spec), ref, ControllerParams(), 1.0, record_links=False,

@@ -1,4 +1,4 @@
-"""Requirements as STL (verification.stl, verification/specs/*.toml) on real runs (DART,
+"""Requirements as STL (verification.requirements.stl, verification/specs/*.toml) on real runs (DART,
 pinocchio, OSQP): spec loading and its errors, rtamt's robustness against the independent numpy
 one, the statuses against the Python figures (passing and failing runs), windows without samples,
 the running robustness."""
@@ -17,16 +17,17 @@ import pytest
 from controller.params import ControllerParams
 from controller.references import make_reference
 from reports.trace import Trace
-from verification import checks, requirements, stl
-from verification.closed_loop import run_closed_loop
-from verification.scenarios import scenario_figures
+from verification.requirements import tasks as checks
+from verification.requirements import registry as requirements
+from verification.requirements import stl
+from verification.loops.closed_loop import run_closed_loop
+from verification.requirements.figures import scenario_figures
 
-START = np.array([0.0, 0.0, 5.0])
 EXAMPLE = stl.SPEC_DIR / "example_user.toml"
 
 
 def _run(urdf, scenario, duration, params=None, velocity_offset=None):
-    ref = make_reference(scenario, START)
+    ref = make_reference(scenario)
     initial = None if velocity_offset is None else {"I_v_B": ref.sample(0).I_v_G + np.asarray(velocity_offset)}
     return run_closed_loop(urdf, ref, params or ControllerParams(), duration, initial=initial, record_links=False)
 
@@ -277,7 +278,7 @@ def _combined(statuses: list[str]) -> str:
 
 @pytest.mark.parametrize("name", ["task1", "task1-offset", "task2", "task2-frozen-I0", "task3"])
 def test_statuses_equal_the_python_figures(runs, results, paper_specs, name):
-    """Every figure of verification.scenarios for the run is expressed, and the STL status of its
+    """Every figure of verification.requirements.figures for the run is expressed, and the STL status of its
     specs equals the figure's status; ρ is the figure's own margin."""
     tr = runs[name]
     figs = {f.id: f for f in scenario_figures(tr)}
@@ -324,7 +325,7 @@ def test_failing_runs_fail_what_they_should(runs, results):
 
 
 def test_registry_statuses_agree(runs, results):
-    """The registry's verdicts (verification.checks on the Python figures) and the STL
+    """The registry's verdicts (verification.requirements.tasks on the Python figures) and the STL
     requirement statuses agree, for a passing and a failing set of task runs."""
     for names in (("task1", "task2", "task3"), ("task1-offset", "task2-frozen-I0", "task3")):
         tasks = {}

@@ -1,5 +1,5 @@
-"""The hypothesis strategies and the numpy samplers behind them (verification/strategies.py,
-verification/reduced_loop.py): the objects are what they claim (rotations, SPD, in range, inside
+"""The hypothesis strategies and the numpy samplers behind them (verification/search/strategies.py,
+verification/lemma1/reduced_loop.py): the objects are what they claim (rotations, SPD, in range, inside
 the joint limits) and the uniform rotations are Haar-distributed (scipy.stats as the oracle)."""
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from hypothesis import given
 from scipy import stats
 
 from controller.frames import rotation_error_angle
-from verification import strategies as vs
-from verification.reduced_loop import (INERTIA_SCALE_RANGE, ReducedCase, random_case, robot_inertia,
+from verification.search import strategies as vs
+from verification.lemma1.reduced_loop import (INERTIA_SCALE_RANGE, ReducedCase, random_case, robot_inertia,
                                        uniform_rotation_from)
 
 I_ROBOT = robot_inertia()

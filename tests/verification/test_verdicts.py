@@ -1,8 +1,8 @@
 """Every verdict can fail: for each requirement, a real run (or controller variant) that makes it
 fail or error and one that makes it pass — real DART, pinocchio, OSQP, short horizons, no mocks.
 
-The checks are pure functions of run summaries and Traces (verification.checks,
-verification.campaign_checks); the runs here are the real closed loop with variants of the
+The checks are pure functions of run summaries and Traces (verification.requirements.tasks,
+verification.requirements.campaigns); the runs here are the real closed loop with variants of the
 controller, the start state or the robot description.
 """
 
@@ -17,12 +17,12 @@ import pytest
 
 from controller.params import PAPER_AS_PRINTED, ControllerParams
 from controller.references import make_reference
-from verification import campaign_checks as cc
-from verification import checks
-from verification.campaign import START, Job, run_job, summarize
-from verification.closed_loop import run_closed_loop
-from verification.requirements import REQUIREMENTS, Verdict, error, verdicts_document
-from verification.verify import guarded, write_junit
+from verification.requirements import campaigns as cc
+from verification.requirements import tasks as checks
+from verification.pipeline.campaign import Job, run_job, summarize
+from verification.loops.closed_loop import run_closed_loop
+from verification.requirements.registry import REQUIREMENTS, Verdict, error, verdicts_document
+from verification.pipeline.verify import guarded, write_junit
 
 PROV = {"git_commit": "x", "packages": {}, "fmu_sha256": {}, "seed": 1, "started": "now", "duration_s": 1.0}
 
@@ -30,7 +30,7 @@ PROV = {"git_commit": "x", "packages": {}, "fmu_sha256": {}, "seed": 1, "started
 def fly(urdf, scenario, duration, initial=None, controller_urdf=None, save=None, **params):
     """(run summary, Trace) of one direct closed-loop run."""
     kind = params.pop("kind", "task-based")
-    trace = run_closed_loop(urdf, make_reference(scenario, np.array(START)), ControllerParams(kind=kind, **params),
+    trace = run_closed_loop(urdf, make_reference(scenario), ControllerParams(kind=kind, **params),
                             duration, initial=initial, record_links=False, controller_urdf=controller_urdf)
     res = summarize(trace, Job("task", scenario, scenario, kind, duration, params, save=save))
     return res, trace
@@ -77,7 +77,7 @@ def test_a_start_moving_at_1_m_s_fails_the_com_requirements(urdf, nominal):
     tasks, _ = nominal
     bad = {}
     for name in ("task1", "task3"):
-        ref0 = make_reference(name, np.array(START)).sample(0.0)
+        ref0 = make_reference(name).sample(0.0)
         bad[name], _ = fly(urdf, name, 2.0, initial={"I_v_B": ref0.I_v_G + np.array([1.0, 0.0, 0.0])})
     com = {v.id: v for v in checks.check_task_com(dict(tasks, **bad), {})}
     assert com["TASK1-COM"].status == "fail" and com["TASK3-COM"].status == "fail"
@@ -111,9 +111,9 @@ def test_a_missing_task_is_an_error_for_every_task_requirement(nominal):
 
 def test_a_slow_attitude_loop_from_a_20deg_tilt_fails_TASK_ATTITUDE(urdf, nominal):
     tasks, _ = nominal
-    from verification.reduced_loop import axis_angle_to_R
+    from verification.lemma1.reduced_loop import axis_angle_to_R
 
-    R0 = axis_angle_to_R(np.array([1.0, 0.0, 0.0]), math.radians(20.0)) @ make_reference("task1", np.array(START)) \
+    R0 = axis_angle_to_R(np.array([1.0, 0.0, 0.0]), math.radians(20.0)) @ make_reference("task1") \
         .sample(0.0).I_R_d
     slow, _ = fly(urdf, "task1", 3.0, initial={"I_R_B": R0}, c0=0.5, c1=0.5)
     v = checks.check_task_attitude(dict(tasks, task1=slow), {})
@@ -124,7 +124,7 @@ def test_input_bounds_are_judged_on_the_qp_solution_against_the_paper(urdf, nomi
     """INPUT-BOUNDS fails for a controller whose QP allows 300 N/s (the paper's bound is 100 N/s,
     whatever the controller's parameters say), and for a QP that cannot solve (safe input)."""
     tasks, _ = nominal
-    ref0 = make_reference("task1", np.array(START)).sample(0.0)
+    ref0 = make_reference("task1").sample(0.0)
     loose, tr = fly(urdf, "task1", 1.0, initial={"I_v_B": ref0.I_v_G + np.array([2.0, 0.0, 0.0])}, u1_max=300.0)
     assert np.nanmax(np.abs(tr["u1_qp"])) > 100.0
     v = checks.check_input_bounds(dict(tasks, task1=loose), {})
@@ -137,7 +137,7 @@ def test_input_bounds_are_judged_on_the_qp_solution_against_the_paper(urdf, nomi
 def test_thrust_limits_fail_for_a_controller_that_believes_in_stronger_arm_jets(urdf, nominal):
     """THRUST-LIMITS: the controller's model says the arm jets give 200 N, the plant's give 130 N;
     in Task 3 the arm jets saturate, the commanded thrust passes the plant's T_max and the plant clips."""
-    from verification.robot_model import DEFAULT_JETS, RobotSpec, urdf_path
+    from verification.robot.description import DEFAULT_JETS, RobotSpec, urdf_path
 
     tasks, _ = nominal
     strong = RobotSpec(jets=tuple(dataclasses.replace(j, T_max=200.0) if "arm" in j.name else j for j in DEFAULT_JETS))
@@ -233,8 +233,8 @@ def test_paper_as_printed_and_ablation_report_runs_and_error_on_a_crashed_run():
 # --- analyses and FMUs ---------------------------------------------------------------------------
 
 def test_plant_oracle_fails_when_pinocchio_loads_a_different_robot(urdf):
-    from verification.robot_model import DEFAULT_JETS, RobotSpec, urdf_path
-    from verification.verify import oracle_verdict
+    from verification.robot.description import DEFAULT_JETS, RobotSpec, urdf_path
+    from verification.pipeline.verify import oracle_verdict
 
     assert oracle_verdict(2, 0).status == "pass"
     heavy = RobotSpec(jets=tuple(dataclasses.replace(j, mass=j.mass + 0.5) for j in DEFAULT_JETS))
@@ -244,11 +244,11 @@ def test_plant_oracle_fails_when_pinocchio_loads_a_different_robot(urdf):
 
 def test_fmu_equivalence_fails_for_an_fmu_with_other_gains(urdf, tmp_path):
     from fmus.build import build_fmu
-    from verification.cosim import run_cosim
-    from verification.fmu_check import equivalence_verdict
+    from verification.loops.cosim import run_cosim
+    from verification.requirements.fmu_checks import equivalence_verdict
 
     fmu = build_fmu("controller", urdf, tmp_path)
-    ref, params = make_reference("task1", np.array(START)), ControllerParams()
+    ref, params = make_reference("task1"), ControllerParams()
     direct = run_closed_loop(urdf, ref, params, 0.3, record_links=False)
     same = run_cosim(urdf, ref, params, 0.3, record_links=False, controller_fmu=fmu)
     assert equivalence_verdict(direct, same, 0.3, []).status == "pass"
@@ -262,7 +262,7 @@ def test_fmu_validity_fails_for_a_broken_model_description_and_errors_when_a_val
     import zipfile
 
     from fmus.build import build_fmu
-    from verification.fmu_check import check_all, valid_verdict
+    from verification.requirements.fmu_checks import check_all, valid_verdict
 
     fmu = build_fmu("controller", urdf, tmp_path)
     info = {fmu.name: {"path": fmu.name}}
@@ -286,8 +286,7 @@ def test_fmu_validity_fails_for_a_broken_model_description_and_errors_when_a_val
 def test_l1_reduced_fails_for_the_printed_c1_term_and_l1_local_for_a_start_near_pi():
     """L1-REDUCED's (22) = (23) breaks when (18a) uses ^{G[B]}I⁻¹ (as printed) with a drifting
     inertia; L1-LOCAL's rate fails from 178° (far outside the linear region)."""
-    from verification import reduced_loop as rl
-
+    from verification.lemma1 import reduced_loop as rl
     rng = np.random.default_rng(3)
     r = rl.check_l1_reduced(rng, quick=True)
     assert r.passed

@@ -11,7 +11,9 @@ import json
 import pytest
 
 from reports.verdicts import validate_verdicts
-from verification import checks, explore, verify
+from verification.requirements import tasks as checks
+from verification.search import explore
+from verification.pipeline import verify
 from verification.cli import main
 
 

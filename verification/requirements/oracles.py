@@ -10,7 +10,7 @@ import pinocchio as pin
 from controller.model import RobotModel
 from plant.dart_plant import JetPlant
 
-from .requirements import ORACLE_TOL as TOL
+from verification.requirements.registry import ORACLE_TOL as TOL
 
 
 def _random_rotation(rng: np.random.Generator) -> np.ndarray:

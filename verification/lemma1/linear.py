@@ -23,7 +23,7 @@ independent of the gain. The paper's remark c1 = 2√c0 ("as for the classical c
 systems") is measured here over the c0 × c1 grid (:func:`analyse`).
 
 The module also builds the NONLINEAR loop in the same coordinates (:func:`error_rhs`, through
-``verification.reduced_loop.ReducedLoop``, i.e. the shipped law) and its numerical Jacobian,
+``verification.lemma1.reduced_loop.ReducedLoop``, i.e. the shipped law) and its numerical Jacobian,
 and python-control's ``linearize`` of it, so the linear model is checked against the real law.
 """
 
@@ -35,7 +35,7 @@ import control
 import numpy as np
 
 from controller.frames import R_to_quat_xyzw, skew
-from .reduced_loop import GAIN_RANGE, ReducedCase, ReducedLoop, axis_angle_to_R, robot_inertia
+from verification.lemma1.reduced_loop import GAIN_RANGE, ReducedCase, ReducedLoop, axis_angle_to_R, robot_inertia
 
 #: default grid (extends past the paper's 30 < c0, c1 < 75 on both sides)
 GRID = tuple(sorted({float(c) for c in np.arange(10.0, 121.0, 10.0)} | {75.0}))

@@ -27,8 +27,8 @@ from plant.dart_plant import JetPlant, PlantConfig, PlantDiverged
 
 from reports.trace import Trace
 
-from .robot_model import atomic_write_text
-from .trim_search import trim_posture
+from verification.robot.description import atomic_write_text
+from verification.robot.trim import trim_posture
 
 #: thrust-only trim residual |A T − m g e3| [N, N m] above which the start posture is trimmed too
 START_TRIM_TOL = 1e-3
@@ -83,7 +83,7 @@ def start_posture(urdf, model: RobotModel, I_R_B: np.ndarray) -> np.ndarray:
 @dataclass
 class LoopSetup:
     """A closed loop ready for its first step (shared by :func:`run_closed_loop` and the FMI
-    master verification.cosim): the plant in its trimmed start state, the pinocchio model, the
+    master verification.loops.cosim): the plant in its trimmed start state, the pinocchio model, the
     effective parameters (s_r filled in), the posture schedule (or None), the start state as
     JetPlant.reset keywords, the trim, the step counts and the Trace with its meta."""
 
@@ -178,13 +178,11 @@ def record_row(trace: Trace, t: float, plant, ps, sample, u1, u2, d, record_link
 
 
 def finish_trace(trace: Trace) -> Trace:
-    """Arrays, the per-step Lemma 1 premise flag (row assumptions_hold: the hold starting at the
-    row is informative, see verification.lemma1_loop) and meta['G_B_I0'] (I_0 at the first step)."""
-    from .lemma1_loop import assumptions_hold
-
+    """Arrays and meta['G_B_I0'] (I_0 at the first step). The loops record; they judge nothing:
+    Lemma 1's per-step premise flag (row assumptions_hold) is added where a run is summarised
+    (verification.lemma1.sampled.annotate)."""
     trace.finish()
     if len(trace.rows.get("t", [])):
-        trace.rows["assumptions_hold"] = assumptions_hold(trace)
         trace.meta["G_B_I0"] = np.asarray(trace["G_B_I0"][0]).tolist()
     trace.meta.setdefault("diverged", None)
     return trace

@@ -3,12 +3,12 @@
 :func:`run_explore` runs two properties with many examples and hypothesis ``target()`` steering
 the search towards the worst cases:
 
-- ``L1-REDUCED``: a reduced-loop case (verification.strategies.reduced_cases) simulated over
-  ``horizon`` seconds; the property is the L1-REDUCED check of verification.reduced_loop
+- ``L1-REDUCED``: a reduced-loop case (verification.search.strategies.reduced_cases) simulated over
+  ``horizon`` seconds; the property is the L1-REDUCED check of verification.lemma1.reduced_loop
   (V̇ ≤ 1e-9·max(1, V), (22) = (23), V̇ = dV/dt); targets: the Lemma 1 margin max V̇/V over the
   samples where V is resolved (maximised: towards V̇ ≥ 0; the case's score), max V̇/max(1, V),
   and log10 of the (22)/(23) disagreement.
-- ``RANK``: a robot state near home (verification.strategies.flight_states) through one step of
+- ``RANK``: a robot state near home (verification.search.strategies.flight_states) through one step of
   the task-based ``FlightController``; the property: σ_6([A B̄])/σ_1 ≥ 1e-3 and σ_3(J̄_ω^s) ≥ 0.1;
   targets: −σ_6/σ_1 and −σ_3 (maximised: towards the smallest singular values).
 
@@ -23,9 +23,9 @@ run depend on its seed only.
 Commands are written with this interpreter's absolute path and absolute file paths. Reproduce one
 case (bit for bit: the case JSON stores every float exactly)::
 
-    python -m verification.explore replay <out_dir>/cases.jsonl --line N
+    python -m verification.search.explore replay <out_dir>/cases.jsonl --line N
 
-Run: ``python -m verification.explore run --examples N --out DIR [--seed S] [--horizon H] [--no-database]``.
+Run: ``python -m verification.search.explore run --examples N --out DIR [--seed S] [--horizon H] [--no-database]``.
 """
 
 from __future__ import annotations
@@ -40,11 +40,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .reduced_loop import ReducedCase, l1_margins, l1_violations, robot_inertia, rounding_floors, simulate
+from verification.lemma1.reduced_loop import ReducedCase, l1_margins, l1_violations, robot_inertia, rounding_floors, simulate
 # the bounds of RANK-A-BBAR (σ_6/σ_1 of [A B̄]) and SV-JW (σ_3 of J̄_ω^s): one home, the registry
-from .requirements import RANK_TOL as RANK_RATIO_MIN
-from .requirements import SV3_MIN as SV_JW_MIN
-from .robot_model import atomic_write_text
+from verification.requirements.registry import RANK_TOL as RANK_RATIO_MIN
+from verification.requirements.registry import SV3_MIN as SV_JW_MIN
+from verification.robot.description import atomic_write_text
 
 PROPERTIES = ("L1-REDUCED", "RANK")
 
@@ -101,7 +101,7 @@ def _controller():
         from controller.laws import FlightController
         from controller.model import RobotModel
         from controller.params import ControllerParams
-        from verification.robot_model import urdf_path
+        from verification.robot.description import urdf_path
 
         model = RobotModel(urdf_path())
         _CTRL["model"], _CTRL["ctrl"] = model, FlightController(model, ControllerParams())
@@ -135,7 +135,7 @@ def _state_json(state: dict) -> dict:
 
 
 def _command(path: Path, line: int) -> str:
-    return python_command("-m", "verification.explore", "replay", Path(path).resolve(), "--line", line)
+    return python_command("-m", "verification.search.explore", "replay", Path(path).resolve(), "--line", line)
 
 
 def run_explore(n_examples: int, out_dir, seed: int | None = 0, horizon: float = 2.0,
@@ -150,7 +150,7 @@ def run_explore(n_examples: int, out_dir, seed: int | None = 0, horizon: float =
     from hypothesis import seed as hseed
     from hypothesis.database import DirectoryBasedExampleDatabase
 
-    from .strategies import flight_states, reduced_cases
+    from verification.search.strategies import flight_states, reduced_cases
 
     if n_examples < 1:
         raise ValueError(f"run_explore: n_examples = {n_examples!r}; expected >= 1")
@@ -188,7 +188,7 @@ def run_explore(n_examples: int, out_dir, seed: int | None = 0, horizon: float =
     def decorate(fn):
         return hseed(seed)(fn) if seed is not None else fn
 
-    run_args = ["-m", "verification.explore", "run", "--examples", n_examples, "--out", out,
+    run_args = ["-m", "verification.search.explore", "run", "--examples", n_examples, "--out", out,
                 "--seed", seed, "--horizon", repr(horizon)] + [a for p in properties for a in ("--property", p)]
     if not database:
         run_args.append("--no-database")
@@ -287,7 +287,7 @@ def replay(cases_path, line: int) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m verification.explore", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m verification.search.explore", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="explore the properties")
     r.add_argument("--examples", type=int, default=100)

@@ -12,7 +12,7 @@ A verdict's status is one of:
   output the requirement reads); the reason names what is missing.
 
 The document passes when no verdict is ``fail`` or ``error``. Checks live in
-:mod:`verification.checks` (task runs) and :mod:`verification.campaign_checks` (campaigns).
+:mod:`verification.requirements.tasks` (task runs) and :mod:`verification.requirements.campaigns` (campaigns).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 from controller.paper import COM_ERROR_BOUND, JETCAT_MODELS, TASK2_COM_PEAK, U1_MAX, U2_MAX
 
-from .scenarios import ATTITUDE_RMS, TASK2_RECOVERY, TASK2_RECOVERY_START
+from verification.requirements.figures import ATTITUDE_RMS, TASK2_RECOVERY, TASK2_RECOVERY_START
 
 STATUSES = ("pass", "fail", "info", "error", "n/a")
 #: ours: σ6/σ1 of [A B̄] below this counts as rank-deficient (the paper states rank 6, no margin)

@@ -1,6 +1,6 @@
 """The requirements measured on campaigns of runs: FIG2-COMPARISON, STABLE-RANGE, the paper as
 printed and the ablation, and the λ_m trade-off rows of L1-COVERAGE. Pure functions of the job
-results of verification.campaign (``results``: list of run_job dicts); a job that raised, or a
+results of verification.pipeline.campaign (``results``: list of run_job dicts); a job that raised, or a
 group with no run, makes the verdicts that need it ``error``.
 """
 
@@ -12,9 +12,20 @@ import numpy as np
 
 from controller.paper import STABLE_RANGES
 
-from .campaign import FIG2_CONTROLLERS, FIG2_WINDOW, STABLE_ROT_MAX, STABLE_ROT_STRICT, hold_still_error
-from .requirements import Verdict, error
+from verification.requirements.registry import Verdict, error
 
+#: ours: a run is "stable" when it reaches its end without divergence or QP failure and neither
+#: tumbles (rotation error >= STABLE_ROT_MAX) nor flies away (CoM error >= 1 m) — a definition of
+#: stability, not of accuracy (the paper gives none). FIG2 also reports the stricter 20° bound.
+STABLE_ROT_MAX = math.radians(90.0)  # [rad]
+STABLE_ROT_STRICT = math.radians(20.0)  # [rad]
+STABLE_COM_MAX = 1.0  # [m]
+#: ours: the windows in which FIG2 compares the mean rotation-error norms
+FIG2_WINDOW = 5.0  # [s]
+#: the controllers of FIG2 (label -> kind, ControllerParams fields): the paper's two, and our
+#: baseline variant with the angular feed-forward
+FIG2_CONTROLLERS = {"task-based": ("task-based", {}), "momentum-based": ("momentum-based", {}),
+                    "momentum-based+ff": ("momentum-based", {"momentum_angular_ff": True})}
 PAPER_BASELINE, FF_BASELINE, HOLD = "momentum-based", "momentum-based+ff", "hold R_d(0)"
 #: the paper's two controllers: Fig. 2 claims every one of their runs stable (our baseline variant's
 #: stability is reported, not required)
@@ -284,3 +295,14 @@ def tradeoff_rows(results: list[dict], task1: dict | None) -> list[dict]:
                      "informative": r["lemma1"]["informative"], "checked": r["lemma1"]["checked"],
                      "com_error_max": r["com_error_max"], "rot_rms": rms})
     return sorted(rows, key=lambda x: x["lambda_m"])
+
+
+def hold_still_error(t) -> np.ndarray:
+    """The rotation-error norm [rad] of a robot that holds R_d(0) while the chirp moves R_d(t)
+    (FIG2's "does the baseline track at all" line), at the times ``t`` [s]."""
+    from controller.frames import rotation_error_angle
+    from controller.references import make_reference
+
+    ref = make_reference("chirp")
+    R0 = ref.sample(0.0).I_R_d
+    return np.array([rotation_error_angle(R0, ref.sample(float(x)).I_R_d) for x in t])

@@ -10,7 +10,7 @@
   resources/controller.ssv       the controller's parameters (gains, reference, ...)
   resources/plant.ssv            the plant's parameters (dt, joint mode, the trimmed start state)
 
-The parameter values are the ones :func:`verification.cosim.run_cosim` sets for the same
+The parameter values are the ones :func:`verification.loops.cosim.run_cosim` sets for the same
 scenario (same functions), so a master running the .ssp flies the same loop. The connection of
 the base orientation carries both I_q_B and I_R_B; ``orientation_input`` (in controller.ssv)
 picks the one the controller reads ("matrix" by default: bit-exact).
@@ -36,8 +36,8 @@ from controller.params import ControllerParams
 from controller.references import make_reference
 from plant.dart_plant import PlantConfig
 
-from .closed_loop import loop_setup
-from .cosim import MAT3, QUAT, XYZ, controller_parameters, var_names
+from verification.loops.closed_loop import loop_setup
+from verification.loops.cosim import MAT3, QUAT, XYZ, controller_parameters, var_names
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -45,7 +45,6 @@ SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_SSP = ROOT / "fmus" / "build" / "JetcubLoop.ssp"
-START = (0.0, 0.0, 5.0)
 
 
 def loop_connections(joint_names, jet_names) -> list[tuple[str, str, str, str]]:
@@ -90,7 +89,7 @@ def write_loop_ssp(controller_fmu, plant_fmu, urdf, reference=None, params: Cont
     (default fmus/build/JetcubLoop.ssp) and return its path."""
     from fmpy import read_model_description
 
-    reference = reference or make_reference("task1", np.array(START))
+    reference = reference or make_reference("task1")
     params = params or ControllerParams()
     out = Path(out) if out is not None else DEFAULT_SSP
     ctrl_values, plant_values, setup = loop_parameters(urdf, reference, params, duration, plant_config,
@@ -187,7 +186,7 @@ def build_loop(urdf=None, out_dir=None) -> list[Path]:
     (default fmus/build); returns [controller FMU, plant FMU, SSP]."""
     from fmus.build import build_all
 
-    from .robot_model import urdf_path
+    from verification.robot.description import urdf_path
 
     urdf = urdf or urdf_path()
     fmus = build_all(urdf, out_dir)

@@ -3,7 +3,7 @@
     trace = run_cosim(urdf, reference, params, duration, controller_fmu=".../JetcubController.fmu")
 
 Same arguments, same start state and the same :class:`reports.trace.Trace` rows as
-:func:`verification.closed_loop.run_closed_loop` (both use ``closed_loop.loop_setup`` and
+:func:`verification.loops.closed_loop.run_closed_loop` (both use ``closed_loop.loop_setup`` and
 ``closed_loop.record_row``); the controller is the FMU, the plant is the in-process
 :class:`plant.dart_plant.JetPlant` (``plant_fmu=None``) or the plant FMU.
 
@@ -56,7 +56,7 @@ from reports.trace import Trace
 
 from fmus.controller_fmu import DIAGNOSTICS, diagnostic_labels, parameter_values
 
-from .closed_loop import finish_trace, loop_setup, record_row
+from verification.loops.closed_loop import finish_trace, loop_setup, record_row
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -406,7 +406,7 @@ def run_cosim(urdf, reference, params: ControllerParams, duration: float, plant_
               controller_fmu, plant_fmu=None, coupling: str = "gauss-seidel",
               orientation_input: str = "matrix") -> Trace:
     """Fly ``reference`` with the controller FMU (and the plant FMU if ``plant_fmu``) for
-    ``duration`` s; arguments as :func:`verification.closed_loop.run_closed_loop`. ``record_links``
+    ``duration`` s; arguments as :func:`verification.loops.closed_loop.run_closed_loop`. ``record_links``
     (default: True with the in-process plant) needs the in-process plant."""
     if coupling not in COUPLINGS:
         raise ValueError(f"run_cosim: coupling = {coupling!r}; expected one of {', '.join(COUPLINGS)}")

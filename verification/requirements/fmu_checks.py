@@ -56,7 +56,7 @@ def check_all(paths) -> dict[str, list[str]]:
 def build(out_dir=None) -> list[Path]:
     """``jetcub fmu build``: JetcubController.fmu, JetcubPlant.fmu and JetcubLoop.ssp in
     ``out_dir`` (default fmus/build), built from the working tree."""
-    from .ssp import build_loop
+    from verification.loops.ssp import build_loop
 
     return build_loop(out_dir=out_dir)
 
@@ -92,7 +92,7 @@ def max_row_difference(a, b) -> tuple[float, str]:
 
 def valid_verdict(fmus: list[Path], problems: dict, info: dict):
     """FMU-VALID from the validators' problem lists ({fmu name: [problem, ...]})."""
-    from .requirements import Verdict
+    from verification.requirements.registry import Verdict
 
     n_prob = sum(len(v) for v in problems.values())
     names = ", ".join(p.name for p in fmus)
@@ -105,7 +105,7 @@ def valid_verdict(fmus: list[Path], problems: dict, info: dict):
 
 def equivalence_verdict(direct, fmu, duration: float, evidence: list[str]):
     """FMU-EQUIVALENT from two Traces of the same run (direct call, controller FMU in the loop)."""
-    from .requirements import EQUIVALENCE_TOL, Verdict, error
+    from verification.requirements.registry import EQUIVALENCE_TOL, Verdict, error
 
     if len(direct["t"]) == 0 or len(fmu["t"]) == 0:
         return error("FMU-EQUIVALENT", "a run has no step")
@@ -135,11 +135,10 @@ def verdicts(out: Path, quick: bool, info: dict) -> list:
     from controller.params import ControllerParams
     from controller.references import make_reference
 
-    from .campaign import START
-    from .closed_loop import run_closed_loop
-    from .cosim import run_cosim
-    from .requirements import error
-    from .robot_model import urdf_path
+    from verification.loops.closed_loop import run_closed_loop
+    from verification.loops.cosim import run_cosim
+    from verification.requirements.registry import error
+    from verification.robot.description import urdf_path
 
     out = Path(out)
     try:
@@ -164,7 +163,7 @@ def verdicts(out: Path, quick: bool, info: dict) -> list:
     if controller_fmu is None:
         return [valid, error("FMU-EQUIVALENT", "no controller FMU was built")]
     try:
-        ref = make_reference("task1", np.array(START))
+        ref = make_reference("task1")
         params = ControllerParams()
         direct = run_closed_loop(urdf_path(), ref, params, duration, record_links=False)
         fmu = run_cosim(urdf_path(), ref, params, duration, record_links=False, controller_fmu=controller_fmu)

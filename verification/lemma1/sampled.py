@@ -143,6 +143,14 @@ def assumptions_hold(trace) -> np.ndarray:
     return out
 
 
+def annotate(trace):
+    """Add the row ``assumptions_hold`` (:func:`assumptions_hold`) the report shades and the MCAP
+    carries; returns the trace."""
+    if len(trace.rows.get("t", [])):
+        trace.rows["assumptions_hold"] = assumptions_hold(trace)
+    return trace
+
+
 def phase_of(scenario: str, t: np.ndarray) -> np.ndarray:
     """The phase name of each time t [s] of ``scenario`` (PHASES; 'all' for an unknown scenario)."""
     phases = PHASES.get(scenario, (("all", 0.0),))

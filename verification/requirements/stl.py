@@ -25,7 +25,7 @@ A spec file is TOML (the suite's own: ``verification/specs/paper.toml``; a user'
       # optional: source (of this clause), doc, informational = true, nonfinite = "error"
 
 Constants have ONE home. ``from`` names a constant of the project's Python packages
-(``controller.paper`` for the paper's values, ``verification.scenarios`` / ``requirements`` for
+(``controller.paper`` for the paper's values, ``verification.requirements.figures`` / ``requirements`` for
 ours); the loader imports it, so a formula reads the very number the Python checks use.
 No threshold is written as prose: :attr:`Spec.threshold` is rendered from the formula with the
 resolved values. Built-in times (windows only): ``T`` = the run's planned duration
@@ -42,7 +42,7 @@ unit, windows are in s; a bare number takes the unit of what it is compared with
 Signal expressions (``[signals] from``): Trace rows (units from :data:`ROW_UNITS`), other
 signals, constants, numbers, ``+ - * /``, comparisons (giving a bool signal), ``x[i]`` and
 ``norm(x)`` (per-row Euclidean norm), ``abs(x)``, ``wrapped(x)`` (angles to (−π, π], as
-verification.scenarios), ``running_rms(x, t0)`` (RMS of x over t0 <= t_k <= t; NaN before t0),
+verification.requirements.figures), ``running_rms(x, t0)`` (RMS of x over t0 <= t_k <= t; NaN before t0),
 ``run_max(x, floor)`` (largest value over the run and all components, NaN ignored, at least
 floor), ``nan_to_zero(x)``, ``finite(x, ...)`` (bool: every component finite), ``meta(key)`` /
 ``meta(key, fallback_key)`` (a per-run value from the Trace meta, :data:`META_UNITS`),
@@ -91,7 +91,7 @@ API: :func:`load_specs` (path) -> list[:class:`Spec`]; :func:`evaluate` (spec, t
 :func:`by_requirement`, :func:`requirement_status`; :func:`numpy_robustness`,
 :func:`rtamt_robustness`, :func:`rtamt_online` (each evaluator alone). A bad file raises
 :class:`SpecError` naming the file, the line, the requirement and what was expected.
-``python -m verification.stl FILE [TRACE.npz ...]`` checks a file and evaluates it on saved Traces.
+``python -m verification.requirements.stl FILE [TRACE.npz ...]`` checks a file and evaluates it on saved Traces.
 """
 
 from __future__ import annotations
@@ -108,7 +108,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenarios import MAX_VIOLATIONS, SCENARIOS, wrapped
+from verification.requirements.figures import MAX_VIOLATIONS, SCENARIOS, wrapped
 
 SPEC_DIR = Path(__file__).with_name("specs")
 PAPER_SPECS = SPEC_DIR / "paper.toml"
@@ -578,7 +578,7 @@ class SpecFile:
 @dataclass(frozen=True, eq=False)
 class Spec:
     """One formula of one requirement: ``id`` = "<requirement>.<name>"; ``signals`` the signals it
-    reads with their declared units; ``figures`` the Python figures (verification.scenarios) it
+    reads with their declared units; ``figures`` the Python figures (verification.requirements.figures) it
     reproduces; ``informational``: reported, not part of the requirement's verdict (status info);
     ``nonfinite``: "fail" (a NaN violates) or "error" (a NaN makes it unmeasurable)."""
 
@@ -2031,7 +2031,7 @@ def rtamt_online(spec: Spec, trace) -> tuple[np.ndarray, np.ndarray]:
 # --- command line: check a file, evaluate saved traces --------------------------------------------------
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m verification.stl SPEC.toml [TRACE.npz ...]``: validate the file (exit 2 with the
+    """``python -m verification.requirements.stl SPEC.toml [TRACE.npz ...]``: validate the file (exit 2 with the
     error), list its specs, and evaluate them on the given Traces (exit 1 if one fails or errs)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):

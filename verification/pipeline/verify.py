@@ -36,11 +36,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import campaign_checks as cc
-from . import checks
-from .campaign import plan, run_jobs
-from .requirements import REQUIREMENTS, Verdict, error, judged, verdicts_document
-from .robot_model import atomic_write_text
+from verification.requirements import campaigns as cc
+from verification.requirements import tasks as checks
+from verification.pipeline.campaign import plan, run_jobs
+from verification.requirements.registry import REQUIREMENTS, Verdict, error, judged, verdicts_document
+from verification.robot.description import atomic_write_text
 
 PACKAGES = ("jetcub", "dartpy", "pin", "icub-models", "numpy", "scipy", "osqp", "fmpy", "pythonfmu", "control",
             "mcap", "foxglove-sdk", "hypothesis", "plotly")
@@ -161,8 +161,7 @@ class VerifyRun:
     def fmus(self) -> str | None:
         """FMU-VALID, FMU-EQUIVALENT; the controller FMU's path if the tasks can fly with it."""
         self.prog.note("building and checking the FMUs")
-        from . import fmu_check
-
+        from verification.requirements import fmu_checks as fmu_check
         vs = guarded(("FMU-VALID", "FMU-EQUIVALENT"), fmu_check.verdicts, self.out, self.quick, self.fmu_info)
         self.verdicts += vs
         cfmu = fmu_check.controller_fmu_path(self.out)
@@ -228,8 +227,7 @@ class VerifyRun:
     def exploration(self) -> None:
         self.prog.note("property-based exploration and closed-loop falsification")
         try:
-            from . import falsify
-
+            from verification.search import falsify
             self.bundle_extra["exploration"] = falsify.exploration_bundle(self.out, self.quick, self.seed,
                                                                           jobs=self.jobs)
             self.bundle_extra["exploration_traces"] = falsify.exploration_traces(self.out)
@@ -304,7 +302,7 @@ class VerifyRun:
         try:
             from reports.mcap_writer import write_mcap
 
-            from .robot_model import urdf_path
+            from verification.robot.description import urdf_path
 
             urdf = urdf_path()
         except Exception as exc:  # noqa: BLE001
@@ -378,8 +376,7 @@ def reduced_loop_verdicts(rng, quick: bool, jobs: int, task1_trace=None) -> list
 
 
 def _l1_reduced(rng, quick, kw) -> Verdict:
-    from . import reduced_loop as rl
-
+    from verification.lemma1 import reduced_loop as rl
     r = rl.check_l1_reduced(rng, quick=quick, **kw)
     m = r.measured
     return _reduced("L1-REDUCED", r, (
@@ -388,8 +385,7 @@ def _l1_reduced(rng, quick, kw) -> Verdict:
 
 
 def _l1_local(rng, quick, kw) -> Verdict:
-    from . import reduced_loop as rl
-
+    from verification.lemma1 import reduced_loop as rl
     r = rl.check_l1_local(rng, quick=quick, **kw)
     m = r.measured
     req = [x for x in m["runs"] if x["group"] == "required"]
@@ -409,8 +405,8 @@ def _l1_local(rng, quick, kw) -> Verdict:
 def _eq18a(rng, quick, kw, task1_trace) -> Verdict:
     from controller.model import RobotModel
 
-    from . import reduced_loop as rl
-    from .robot_model import urdf_path
+    from verification.lemma1 import reduced_loop as rl
+    from verification.robot.description import urdf_path
 
     path = rl.inertia_path_from_trace(task1_trace, RobotModel(urdf_path())) if task1_trace is not None else None
     r = rl.check_eq18a_inertia(rng, quick=quick, inertia_path=path, **kw)
@@ -433,8 +429,7 @@ def _reduced_loop_run(rng, quick, kw, task1_trace=None) -> list[Verdict]:
 
 
 def linear_verdict() -> Verdict:
-    from . import linear_analysis as la
-
+    from verification.lemma1 import linear as la
     res = la.analyse()
     pr, rm = res["summary_paper_range"], res["remark_summary"]
     summary = (f"all {res['summary_grid']['n']} grid points stable; in the paper's range min damping "
@@ -444,8 +439,8 @@ def linear_verdict() -> Verdict:
 
 
 def oracle_verdict(n: int, seed: int, model_urdf=None) -> Verdict:
-    from .oracles import plant_oracle
-    from .robot_model import urdf_path
+    from verification.requirements.oracles import plant_oracle
+    from verification.robot.description import urdf_path
 
     res = plant_oracle(urdf_path(), n, seed, model_urdf)
     worst_q = max(res["max_abs_difference"], key=res["max_abs_difference"].get)

@@ -257,7 +257,7 @@ PARAMETER_SPECS: dict[str, Spec] = {p.prefix: p for p in PARAMETERS}
 
 @dataclass(frozen=True)
 class Need:
-    """What one requirement of verification.requirements needs from the controller FMU.
+    """What one requirement of verification.requirements.registry needs from the controller FMU.
 
     ``rows``: Trace rows it reads that only optional outputs fill (missing: n/a); ``uses``: rows
     it reads when the FMU fills them (else the master's fallback, or judged without them);
@@ -275,7 +275,7 @@ class Need:
     note: str = ""
 
 
-#: Trace rows of Lemma 1 in the closed loop (verification.lemma1_loop.ROWS without the time)
+#: Trace rows of Lemma 1 in the closed loop (verification.lemma1.sampled.ROWS without the time)
 L1_ROWS = ("V", "V_plus", "V3", "V3_plus", "Vdot_closed", "Vdot_closed_plus", "skv", "G_B_h_w", "G_B_I0",
            "eq15_residual", "eq15_residual_plus", "eq20_residual_w", "eq20_residual_w_held", "qp_status")
 _TASKS = ("task1", "task2", "task3")
@@ -287,7 +287,7 @@ def _task(rows=(), uses=(), parameters=(), sets=(), scenarios=_TASKS, note=""):
     return Need(rows, uses, ("reference",) + tuple(parameters), SCENARIO_SETS + tuple(sets), scenarios, True, note)
 
 
-#: requirement id -> what it needs (every requirement of verification.requirements.REQUIREMENTS)
+#: requirement id -> what it needs (every requirement of verification.requirements.registry.REQUIREMENTS)
 REQUIREMENT_NEEDS: dict[str, Need] = {
     "FMU-VALID": Need(note="fmpy validate_fmu and fmutool -check on the FMU file (any FMU)"),
     "FMU-EQUIVALENT": Need(foreign=False, note="compares the FMU in the loop with jetcub's in-process controller"),

@@ -122,7 +122,7 @@ class Task1Attitude:
     ``controller.references`` (its ω_d, ω̇_d, ω̈_d are analytic). Breakpoints as the reference's."""
 
     def __init__(self, rpy0=(0.0, 0.0, 0.0)):
-        self._ref = make_reference("task1", np.array([0.0, 0.0, 5.0]), np.asarray(rpy0, dtype=float))
+        self._ref = make_reference("task1", None, np.asarray(rpy0, dtype=float))
         self.breakpoints = tuple(self._ref.breakpoints)
 
     def __call__(self, t: float) -> Desired:
@@ -433,7 +433,7 @@ def numerical_dVdt(run: ReducedRun, h: float = FD_STEP) -> tuple[np.ndarray, np.
 
 
 # ---------------------------------------------------------------------------------------------
-# Random cases (numpy; verification/strategies.py draws the same parameters with hypothesis)
+# Random cases (numpy; verification/search/strategies.py draws the same parameters with hypothesis)
 # ---------------------------------------------------------------------------------------------
 
 
@@ -515,7 +515,7 @@ def random_case(rng: np.random.Generator, G_B_I_ref: np.ndarray, max_angle: floa
 def robot_inertia(urdf=None) -> np.ndarray:
     """^{G[B]}I of the robot at its home posture [kg m²] (``Kinematics.G_B_Ilock``, I_R_B = 1)."""
     from controller.model import RobotModel
-    from verification.robot_model import urdf_path
+    from verification.robot.description import urdf_path
 
     model = RobotModel(urdf_path() if urdf is None else urdf)
     return model.evaluate(np.zeros(3), np.eye(3), model.home).G_B_Ilock
@@ -688,9 +688,9 @@ def _rate_job(job: tuple) -> float:
 
 
 def linear_decay_rate(G_B_I0: np.ndarray, c0: float, c1: float, reference: str) -> float:
-    """The slowest decay rate [1/s] of the loop linearised about R = R_d (verification.linear_analysis):
+    """The slowest decay rate [1/s] of the loop linearised about R = R_d (verification.lemma1.linear):
     −max Re(eig A) for a constant R_d, −max Floquet exponent along Task 1's periodic R_d(t)."""
-    from .linear_analysis import floquet_task1, linear_A
+    from verification.lemma1.linear import floquet_task1, linear_A
 
     if reference == "task1":
         return floquet_task1(G_B_I0, c0, c1)["slowest_rate"]
@@ -916,14 +916,14 @@ def eq18a_form_min_eig(G_B_I0: np.ndarray, G_B_I: np.ndarray, c0: float, c1: flo
 
 def robot_inertia_path(duration: float = 10.0, urdf=None) -> InertiaPath:
     """The robot's ^{G[B]}I(s(t)) along a closed-loop Task 1 run (task-based controller, default
-    parameters, ``verification.closed_loop.run_closed_loop``) of ``duration`` seconds."""
+    parameters, ``verification.loops.closed_loop.run_closed_loop``) of ``duration`` seconds."""
     from controller.model import RobotModel
     from controller.params import ControllerParams
-    from verification.closed_loop import run_closed_loop
-    from verification.robot_model import urdf_path
+    from verification.loops.closed_loop import run_closed_loop
+    from verification.robot.description import urdf_path
 
     urdf = urdf_path() if urdf is None else urdf
-    trace = run_closed_loop(urdf, make_reference("task1", np.array([0.0, 0.0, 5.0])), ControllerParams(), duration,
+    trace = run_closed_loop(urdf, make_reference("task1"), ControllerParams(), duration,
                             record_links=False)
     return inertia_path_from_trace(trace, RobotModel(urdf))
 

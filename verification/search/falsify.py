@@ -1,20 +1,20 @@
 """Closed-loop falsification (issue 5, Sec. 3): search for the initial attitude and gains that
 bring the flying robot closest to breaking Lemma 1 and the rank conditions.
 
-One case: hover (``make_reference("hover", START)``, level attitude R_d) flown for ``horizon``
+One case: hover (``make_reference("hover")``, level attitude R_d) flown for ``horizon``
 seconds by the task-based controller with gains (c0, c1) ∈ [30, 75]², the plant starting at
 rest, rotated by an offset R_off = exp(angle S(axis)) in the inertial frame,
 ``I_R_B(0) = R_off R_d`` with angle ≤ MAX_OFFSET (30°), at the home posture (``s = home``, so
 loop_setup trims the thrusts at that attitude but not the posture: a tilted robot at home
 posture does not hover exactly, which a short run tolerates). The loop is
-:func:`verification.closed_loop.run_closed_loop` (direct, default) or
-:func:`verification.cosim.run_cosim` with the controller FMU (``controller_fmu``); both give the
+:func:`verification.loops.closed_loop.run_closed_loop` (direct, default) or
+:func:`verification.loops.cosim.run_cosim` with the controller FMU (``controller_fmu``); both give the
 same Trace to the last bit (Gauss-Seidel coupling).
 
 Measures of a case (:func:`closed_loop_measures`, from the Trace only) and hypothesis targets
 (TARGETS; ``target()`` maximises, so minima are negated):
 
-- ``lemma1_margin``: max over the checked control periods (verification.lemma1_loop) of
+- ``lemma1_margin``: max over the checked control periods (verification.lemma1.sampled) of
   ΔV_k − allowance_k — L1-CLOSED-LOOP's quantity (> 0: V rose more than the measured premise
   residuals allow); None when no period could be checked (then ``lemma1_ok`` is None: not
   measured, never counted as ok);
@@ -32,7 +32,7 @@ that replays it); the worst case of each target is saved as a Trace,
 ``<out>/falsify_worst_<slug>.npz`` (slug: lemma1, rank, sv3, bounded; the file stem is the trace
 label in the report bundle). :func:`run_falsify` returns the report's ``exploration`` schema
 (reports.bundle.Exploration). :func:`exploration_bundle` runs the reduced-loop exploration
-(verification.explore) and this search and writes both as ``<out>/exploration.json``.
+(verification.search.explore) and this search and writes both as ``<out>/exploration.json``.
 
 Found with ``run --examples 60 --seed 0`` (direct loop, 48 s): Lemma 1 margin 1.2e-13 (at zero
 offset: rounding; no increase anywhere else the premises hold, which is in 27 of 60 cases); min
@@ -43,9 +43,9 @@ limit), one from a 1.8° tilt. A grid over 24 horizontal axes found tumbling fro
 
 Commands (printed into the summaries with absolute paths and this interpreter)::
 
-    python -m verification.falsify run --examples N --out DIR [--seed S] [--horizon H] [--fmu F]
-    python -m verification.falsify replay DIR/falsify_cases.jsonl --line K   # one case, bit for bit
-    python -m verification.falsify bundle --out DIR [--seed S] [--quick]
+    python -m verification.search.falsify run --examples N --out DIR [--seed S] [--horizon H] [--fmu F]
+    python -m verification.search.falsify replay DIR/falsify_cases.jsonl --line K   # one case, bit for bit
+    python -m verification.search.falsify bundle --out DIR [--seed S] [--quick]
 """
 
 from __future__ import annotations
@@ -59,13 +59,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .explore import RANK_RATIO_MIN, SV_JW_MIN, python_command, read_case_line
-from .robot_model import atomic_write_text
+from verification.search.explore import RANK_RATIO_MIN, SV_JW_MIN, python_command, read_case_line
+from verification.robot.description import atomic_write_text
 
 #: largest initial attitude offset of the search [rad]
 MAX_OFFSET = math.radians(30.0)
 #: CoM start position of the hover reference [m]
-START = (0.0, 0.0, 5.0)
 #: boundedness of a run: rotation error <= initial + ROT_OVERSHOOT_MAX, CoM error < COM_ERROR_MAX
 ROT_OVERSHOOT_MAX = 5.0  # [deg]
 COM_ERROR_MAX = 0.5  # [m]
@@ -100,7 +99,7 @@ def _urdf_and_model():
     if not _MODEL:
         from controller.model import RobotModel
 
-        from .robot_model import urdf_path
+        from verification.robot.description import urdf_path
 
         urdf = urdf_path()
         _MODEL["urdf"], _MODEL["model"] = urdf, RobotModel(urdf)
@@ -121,7 +120,7 @@ def case_inputs(axis, angle: float, c0: float, c1: float, horizon: float = 2.0, 
 
 def start_attitude(inputs: dict, I_R_d: np.ndarray) -> np.ndarray:
     """I_R_B(0) = R_off I_R_d, R_off = exp(angle S(axis)) (offset in the inertial frame)."""
-    from .reduced_loop import axis_angle_to_R
+    from verification.lemma1.reduced_loop import axis_angle_to_R
 
     return axis_angle_to_R(np.asarray(inputs["axis"], dtype=float), inputs["angle_rad"]) @ I_R_d
 
@@ -132,20 +131,22 @@ def run_case(inputs: dict, record_links: bool = True):
     from controller.references import make_reference
 
     urdf, model = _urdf_and_model()
-    ref = make_reference(inputs["reference"], np.array(START))
+    ref = make_reference(inputs["reference"])
     initial = {"I_R_B": start_attitude(inputs, ref.sample(0.0).I_R_d), "s": model.home.copy()}
     params = ControllerParams(c0=inputs["c0"], c1=inputs["c1"], I0_refreeze=inputs.get("I0_refreeze", True))
     if inputs["loop"] == "fmu":
-        from .cosim import run_cosim
+        from verification.loops.cosim import run_cosim
 
         trace = run_cosim(urdf, ref, params, inputs["horizon_s"], initial=initial, record_links=record_links,
                           controller_fmu=inputs["controller_fmu"])
     else:
-        from .closed_loop import run_closed_loop
+        from verification.loops.closed_loop import run_closed_loop
 
         trace = run_closed_loop(urdf, ref, params, inputs["horizon_s"], initial=initial, record_links=record_links)
     trace.meta["falsify_inputs"] = inputs
-    return trace
+    from verification.lemma1.sampled import annotate
+
+    return annotate(trace)
 
 
 def _num(x) -> float | None:
@@ -155,7 +156,7 @@ def _num(x) -> float | None:
 
 def closed_loop_measures(trace) -> dict:
     """The measures of one closed-loop Trace (JSON-able; non-finite numbers are None)."""
-    from .lemma1_loop import lemma1_steps
+    from verification.lemma1.sampled import lemma1_steps
 
     t = np.asarray(trace["t"], dtype=float)
     L = lemma1_steps(trace)
@@ -208,11 +209,11 @@ def evaluate_case(inputs: dict, record_links: bool = True):
 
 
 def _replay_command(cases_path: Path, line: int) -> str:
-    return python_command("-m", "verification.falsify", "replay", cases_path, "--line", line)
+    return python_command("-m", "verification.search.falsify", "replay", cases_path, "--line", line)
 
 
 def _run_command(n_examples: int, out: Path, seed, horizon: float, controller_fmu) -> str:
-    args = ["-m", "verification.falsify", "run", "--examples", n_examples, "--out", out, "--horizon", repr(horizon)]
+    args = ["-m", "verification.search.falsify", "run", "--examples", n_examples, "--out", out, "--horizon", repr(horizon)]
     args += ["--seed", seed] if seed is not None else ["--no-seed"]
     if controller_fmu is not None:
         args += ["--fmu", Path(controller_fmu).resolve()]
@@ -239,7 +240,7 @@ def run_falsify(n_examples: int, out_dir, seed: int | None = 0, horizon: float =
     from hypothesis import seed as hseed
     from hypothesis import strategies as st
 
-    from .strategies import gains, unit_vectors
+    from verification.search.strategies import gains, unit_vectors
 
     if n_examples < 1:
         raise ValueError(f"run_falsify: n_examples = {n_examples!r}; expected >= 1")
@@ -315,7 +316,7 @@ def replay(cases_path, line: int, record_links: bool = True) -> dict:
 
 
 def _explore_job(n: int, out: str, seed, database: bool):
-    from .explore import run_explore, worst_cases
+    from verification.search.explore import run_explore, worst_cases
 
     s = run_explore(n, out, seed=seed, database=database)
     return s, worst_cases(s)
@@ -323,7 +324,7 @@ def _explore_job(n: int, out: str, seed, database: bool):
 
 def exploration_bundle(out_dir, quick: bool, seed: int | None = 0, *, jobs: int = 2, n_explore: int | None = None,
                        n_falsify: int | None = None, controller_fmu=None) -> dict:
-    """The reduced-loop exploration (verification.explore: L1-REDUCED and the rank conditions at
+    """The reduced-loop exploration (verification.search.explore: L1-REDUCED and the rank conditions at
     random states, in ``out_dir/explore``) and the closed-loop falsification (:func:`run_falsify`,
     files in ``out_dir``), their worst cases merged into one reports.bundle ``Exploration`` dict,
     written atomically to ``out_dir/exploration.json`` and returned.
@@ -357,7 +358,7 @@ def exploration_bundle(out_dir, quick: bool, seed: int | None = 0, *, jobs: int 
         for line in path.read_text().splitlines():
             text.append(json.dumps(dict(json.loads(line), source=source)))
     atomic_write_text(obs, "\n".join(text) + "\n")
-    args = ["-m", "verification.falsify", "bundle", "--out", out]
+    args = ["-m", "verification.search.falsify", "bundle", "--out", out]
     args += ["--seed", seed] if seed is not None else ["--no-seed"]
     if quick:
         args.append("--quick")
@@ -386,7 +387,7 @@ def exploration_traces(out_dir) -> dict[str, str]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m verification.falsify", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m verification.search.falsify", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="closed-loop falsification search")
     r.add_argument("--examples", type=int, default=50)

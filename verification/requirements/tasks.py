@@ -1,10 +1,10 @@
 """The requirements measured on the task runs (Tasks 1-3): each check is a pure function of the
-runs' figures (verification.scenarios, computed in the worker from the Trace) and Traces, and
-returns :class:`~verification.requirements.Verdict` s whose measured text is a sentence with
+runs' figures (verification.requirements.figures, computed in the worker from the Trace) and Traces, and
+returns :class:`~verification.requirements.registry.Verdict` s whose measured text is a sentence with
 units. A task that was not run, a figure that could not be measured, or a Trace without the
 rows a check reads gives ``error`` — never a pass.
 
-``tasks`` maps a task name to the run summary of verification.campaign.run_job (``figures``:
+``tasks`` maps a task name to the run summary of verification.pipeline.campaign.run_job (``figures``:
 Figure.as_dict() list, ``diverged``, ``simulated_s``); ``traces`` maps it to its Trace;
 ``evidence`` to its files.
 """
@@ -17,9 +17,9 @@ import numpy as np
 
 from controller.paper import SV_JW_MEAN, U1_MAX, U2_MAX
 
-from . import lemma1_loop
-from .requirements import MAX_LISTED, RANK_TOL, SV3_MIN, Verdict, error, status_of_parts
-from .scenarios import ATTITUDE_RMS, TASK2_RECOVERY_START
+from verification.lemma1 import sampled as lemma1_loop
+from verification.requirements.registry import MAX_LISTED, RANK_TOL, SV3_MIN, Verdict, error, status_of_parts
+from verification.requirements.figures import ATTITUDE_RMS, TASK2_RECOVERY_START
 
 TASKS = ("task1", "task2", "task3")
 #: ours: a jet "sits at" T_min / T_max within this band [N]; a joint at a limit within this of the
@@ -280,7 +280,7 @@ def check_rank_and_sv(traces: dict, evidence: dict) -> list[Verdict]:
 
 def check_l1_closed_loop(traces: dict, evidence: dict) -> Verdict:
     """L1-CLOSED-LOOP: over every checked control period of every task, V's rise is within the
-    allowance its measured premise residuals give (verification.lemma1_loop). Error: a task
+    allowance its measured premise residuals give (verification.lemma1.sampled). Error: a task
     without a checked period, or a Trace without Lemma 1's rows."""
     rid = "L1-CLOSED-LOOP"
     err = _need(traces, rid, lemma1_loop.ROWS)
@@ -310,7 +310,7 @@ def check_l1_closed_loop(traces: dict, evidence: dict) -> Verdict:
 def check_l1_coverage(traces: dict, evidence: dict, tradeoff: list[dict] | None = None) -> Verdict:
     """L1-COVERAGE (info): per task and phase the share of checked periods where Lemma 1 predicts
     a decrease its residuals cannot mask; ``tradeoff``: run summaries of Task 1 with other λ_m
-    (coverage and tracking figures), from verification.campaign."""
+    (coverage and tracking figures), from verification.pipeline.campaign."""
     rid = "L1-COVERAGE"
     err = _need(traces, rid, lemma1_loop.ROWS)
     if err:

@@ -75,7 +75,7 @@ KEPT_FRAMES: tuple[str, ...] = ()
 #: Home posture [rad] in which hover is feasible with root_link upright (roll = pitch = 0):
 #: arms forward and down so the hand jets point mostly downwards (thrust up), legs straight.
 #: Torso leaned 28° forward, upper arms slightly forward and out, elbows bent 23°, knees bent
-#: 11°. Found once by the least-squares search :func:`verification.trim_search.search_home`
+#: 11°. Found once by the least-squares search :func:`verification.robot.trim.search_home`
 #: (trim residual of A(q) T = m g e3 with root_link level, rounded to 1e-6 rad: 7e-5 N;
 #: thrusts ~70 N per arm jet, ~126 N per foot jet; thrust axes' world z > 0.98).
 #: ``jetcub model info`` recomputes and prints the residual.

@@ -21,24 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.paper import FIG2_EXPERIMENTS, HOVER_HEIGHT, STABLE_RANGES
+from controller.paper import FIG2_EXPERIMENTS, STABLE_RANGES
+from verification.requirements.campaigns import (FIG2_CONTROLLERS, STABLE_COM_MAX, STABLE_ROT_MAX,
+                                                 STABLE_ROT_STRICT)
 
-#: the CoM start point of every scenario [m]: hovering at the paper's height above the origin
-START = (0.0, 0.0, HOVER_HEIGHT)
-FIG2_WINDOW = 5.0  # [s] windows in which the mean rotation-error norms are compared
 #: STABLE-RANGE grids, extending past the paper's ranges (30 < c0, c1 < 75; 20 < c2 < 60)
 STABLE_C0 = (10.0, 20.0, 30.0, 45.0, 60.0, 75.0, 100.0, 150.0)
 STABLE_C1 = (10.0, 20.0, 30.0, 45.0, 60.0, 75.0, 100.0, 150.0)
 STABLE_C2 = (5.0, 10.0, 20.0, 30.0, 45.0, 60.0, 80.0, 120.0)
-#: ours: a run is "stable" when it reaches its end without divergence or QP failure and neither
-#: tumbles (rotation error >= STABLE_ROT_MAX) nor flies away (CoM error >= 1 m) — a definition of
-#: stability, not of accuracy (the paper gives none). FIG2 also reports the stricter 20° bound.
-STABLE_ROT_MAX = math.radians(90.0)  # [rad]
-STABLE_ROT_STRICT = math.radians(20.0)  # [rad]
-STABLE_COM_MAX = 1.0  # [m]
-#: the baselines of FIG2: the paper's (h_d,ω = 0) and ours with the angular feed-forward
-FIG2_CONTROLLERS = {"task-based": ("task-based", {}), "momentum-based": ("momentum-based", {}),
-                    "momentum-based+ff": ("momentum-based", {"momentum_angular_ff": True})}
 #: λ_m of the L1-COVERAGE trade-off (the default is 50)
 LAMBDA_M_TRADEOFF = (500.0, 5000.0)
 THIN = 5  # keep every THIN-th control step in the plotted series
@@ -79,16 +69,16 @@ def _run_job(job: Job) -> dict:
     from controller.references import make_reference
     from plant.dart_plant import PlantConfig
 
-    from .closed_loop import run_closed_loop
-    from .robot_model import urdf_path
-    from .scenarios import DURATIONS
+    from verification.loops.closed_loop import run_closed_loop
+    from verification.robot.description import urdf_path
+    from verification.requirements.figures import DURATIONS
 
     duration = DURATIONS[job.scenario] if job.duration is None else job.duration
     params = ControllerParams(kind=job.controller, **job.gains)
     t0 = time.perf_counter()
-    ref = make_reference(job.scenario, np.array(START))
+    ref = make_reference(job.scenario)
     if job.controller_fmu:
-        from .cosim import run_cosim
+        from verification.loops.cosim import run_cosim
 
         trace = run_cosim(urdf_path(), ref, params, duration, PlantConfig(joint_mode=job.joint_mode),
                           record_links=job.record_links, controller_fmu=job.controller_fmu)
@@ -101,10 +91,11 @@ def _run_job(job: Job) -> dict:
 def summarize(trace, job: Job, wall: float = math.nan) -> dict:
     """The JSON-able summary of one run's Trace (what run_job returns): its figures, stability,
     Lemma 1 coverage, the thinned rotation-error series; saves the Trace to ``job.save``."""
-    from . import lemma1_loop
-    from .scenarios import scenario_figures
+    from verification.lemma1 import sampled as lemma1_loop
+    from verification.requirements.figures import scenario_figures
 
     duration = float(trace.meta["duration_s"])
+    lemma1_loop.annotate(trace)
     trace.meta.update(job_group=job.group, job_key=job.key, gains=job.gains)
     figs = scenario_figures(trace)
     t = trace["t"]
@@ -184,7 +175,7 @@ def plan(out_dir: Path, quick: bool, seed: int, controller_fmu: str | None = Non
 def run_jobs(jobs: list[Job], n_workers: int, progress=None) -> list[dict]:
     """Run jobs on a process pool (n_workers = 1: in this process); results in job order.
     Longest jobs first for a better packing; ``progress(done, total, job)`` after each."""
-    from .scenarios import DURATIONS
+    from verification.requirements.figures import DURATIONS
 
     order = sorted(range(len(jobs)), key=lambda i: -(jobs[i].duration or DURATIONS[jobs[i].scenario]))
     results: list[dict | None] = [None] * len(jobs)
@@ -214,13 +205,3 @@ def run_jobs(jobs: list[Job], n_workers: int, progress=None) -> list[dict]:
 def default_workers() -> int:
     return max(1, min(os.cpu_count() or 1, 8))
 
-
-def hold_still_error(t) -> np.ndarray:
-    """The rotation-error norm [rad] of a robot that holds R_d(0) while the chirp moves R_d(t)
-    (FIG2's "does the baseline track at all" line), at the times ``t`` [s]."""
-    from controller.frames import rotation_error_angle
-    from controller.references import make_reference
-
-    ref = make_reference("chirp", np.array(START))
-    R0 = ref.sample(0.0).I_R_d
-    return np.array([rotation_error_angle(R0, ref.sample(float(x)).I_R_d) for x in t])
