@@ -17,11 +17,12 @@ TOL = 1e-12
 NOT_DETERMINISTIC = {"qp_solve_time_s"}
 
 
-def max_row_difference(a, b) -> tuple[float, str]:
-    """Largest |a - b| over every row both traces share (NaN == NaN), and its row."""
-    assert set(a.rows) == set(b.rows), set(a.rows) ^ set(b.rows)
+def max_row_difference(a, b, only_in_a: frozenset = frozenset()) -> tuple[float, str]:
+    """Largest |a - b| over every row both traces share (NaN == NaN), and its row; the traces have
+    the same rows except ``only_in_a``."""
+    assert set(a.rows) - only_in_a == set(b.rows), set(a.rows) ^ set(b.rows)
     worst, where = 0.0, ""
-    for key in sorted(set(a.rows) - NOT_DETERMINISTIC):
+    for key in sorted(set(b.rows) - NOT_DETERMINISTIC):
         x, y = np.asarray(a[key], dtype=float), np.asarray(b[key], dtype=float)
         assert x.shape == y.shape, (key, x.shape, y.shape)
         assert np.array_equal(np.isnan(x), np.isnan(y)), key
@@ -44,11 +45,13 @@ def test_controller_fmu_in_the_loop_equals_direct_call_5s_task1(urdf, fmu_paths,
 
 
 def test_both_fmus_in_the_loop_equal_direct_call_1s(urdf, fmu_paths, task1):
-    """Controller FMU + plant FMU (start state via parameters) give the in-process loop's rows."""
+    """Controller FMU + plant FMU (start state via parameters) give the in-process loop's rows,
+    the jet frames (plant FMU outputs) included."""
     params = ControllerParams()
-    direct = run_closed_loop(urdf, task1, params, 1.0, record_links=False)
+    direct = run_closed_loop(urdf, task1, params, 1.0, record_links=True)
     both = run_cosim(urdf, task1, params, 1.0, controller_fmu=fmu_paths["controller"], plant_fmu=fmu_paths["plant"])
-    worst, where = max_row_difference(direct, both)
+    assert {"jet_p", "jet_l"} <= set(both.rows)
+    worst, where = max_row_difference(direct, both, only_in_a=frozenset({"link_p", "link_q"}))
     assert worst <= TOL, f"max |FMUs - direct| = {worst:.3g} in row '{where}'"
 
 

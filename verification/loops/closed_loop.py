@@ -24,6 +24,7 @@ from controller.model import RobotModel
 from controller.posture import PostureSchedule
 from controller.params import ControllerParams
 from plant.dart_plant import JetPlant, PlantConfig, PlantDiverged
+from plant.sensors import Interface, InterfaceConfig
 
 from reports.trace import Trace
 
@@ -119,9 +120,17 @@ def loop_setup(urdf, reference, params: ControllerParams, duration: float, plant
     s0 = init.get("s")
     trim, start = _start_trim(plant, model, ref0, init, I_R_B0, s0)
     posture_trimmed = False
-    if trim.residual > START_TRIM_TOL and s0 is None:
+    # model mismatch: the start posture is the one the CONTROLLER's robot needs (what the operator
+    # knows, the matched run's own), decided and trimmed with its URDF; the plant's trim thrusts
+    posture_urdf = urdf if controller_urdf is None or Path(controller_urdf) == Path(urdf) else controller_urdf
+    if posture_urdf is not urdf and s0 is None:
+        view = _start_trim(JetPlant(posture_urdf, PlantConfig(dt=plant_config.dt)), model, ref0, init, I_R_B0, s0)
+        needs_posture = view[0].residual > START_TRIM_TOL
+    else:
+        needs_posture = trim.residual > START_TRIM_TOL and s0 is None
+    if needs_posture:
         # the home posture cannot hover at this attitude (task2/3 at pitch −60°): trim the posture too
-        s0 = start_posture(urdf, model, I_R_B0)
+        s0 = start_posture(posture_urdf, model, I_R_B0)
         trim, start = _start_trim(plant, model, ref0, init, I_R_B0, s0)
         posture_trimmed = True
     schedule = None
@@ -150,17 +159,24 @@ def loop_setup(urdf, reference, params: ControllerParams, duration: float, plant
 
 def record_row(trace: Trace, t: float, plant, ps, sample, u1, u2, d, record_links: bool) -> None:
     """Append control step k's row: plant state ``ps`` at t, the DART quantities of ``plant``
-    (com, com_velocity, jet_frames, link_transforms), reference ``sample``, inputs, diagnostics ``d``."""
-    jet_p, jet_l = plant.jet_frames()
+    (com, com_velocity; with ``record_links`` the 3D-view rows: jet frames and every link's pose; the
+    jet frames also when the plant outputs them at no cost, ``plant.jet_frames_free``),
+    reference ``sample``, inputs, diagnostics ``d``. The CoM error is the plant's (DART's CoM minus
+    the reference), never the controller's own belief (row com_error_controller)."""
     if record_links:
         X = plant.link_transforms()
         trace.append(link_p=X[:, :3, 3], link_q=np.array([R_to_quat_xyzw(x[:3, :3]) for x in X]))
+    if record_links or getattr(plant, "jet_frames_free", False):
+        jet_p, jet_l = plant.jet_frames()
+        trace.append(jet_p=jet_p, jet_l=jet_l)
+    I_p_G = plant.com()
     trace.append(
         I_v_B=ps.I_v_B, I_omega_B=ps.I_omega_B, ds=ps.ds, I_v_G=plant.com_velocity(), I_v_G_ref=sample.I_v_G,
-        jet_p=jet_p, jet_l=jet_l, omega_d=sample.d_omega_d, eq20_residual=d.residual,
+        omega_d=sample.d_omega_d, eq20_residual=d.residual, com_error_controller=d.com_error,
         h_tilde_w=d.h_tilde_w, h_tilde_w_dot=d.h_tilde_w_dot, skv=d.skv,
-        t=t, I_p_B=ps.I_p_B, I_p_G=plant.com(), I_p_G_ref=sample.I_p_G, I_R_B=ps.I_R_B, I_R_d=sample.I_R_d,
-        rpy=R_to_attitude(ps.I_R_B), rpy_ref=sample.rpy, T=ps.T, u1=u1, u2=u2, s=ps.s, com_error=d.com_error,
+        t=t, I_p_B=ps.I_p_B, I_p_G=I_p_G, I_p_G_ref=sample.I_p_G, I_R_B=ps.I_R_B, I_R_d=sample.I_R_d,
+        rpy=R_to_attitude(ps.I_R_B), rpy_ref=sample.rpy, T=ps.T, u1=u1, u2=u2, s=ps.s,
+        com_error=I_p_G - np.asarray(sample.I_p_G),
         rot_error=rotation_error_angle(ps.I_R_B, sample.I_R_d), qp_status=d.qp_status, V=d.V, Vdot=d.Vdot,
         Vdot_closed=d.Vdot_closed, V1=d.V1, V2=d.V2, V3=d.V3, eq15_residual=d.eq15_residual,
         residual=d.residual, sv_A_B=d.sv_A_B, sv_Jw=d.sv_Jw, inertia_drift=d.inertia_drift, Vm=d.Vm,

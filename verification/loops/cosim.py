@@ -335,6 +335,8 @@ class PlantFmu(FmuInstance):
     """The plant FMU in a start state (JetPlant.reset keywords), read through JetPlant's API
     (state, com, com_velocity, jet_frames) for the master's rows."""
 
+    jet_frames_free = True  # the jet frames are FMU outputs read with the state anyway
+
     def __init__(self, fmu_path, start: dict, config: PlantConfig, joint_names, jet_names,
                  instance_name: str = "plant"):
         from fmus.plant_fmu import start_values

@@ -156,6 +156,7 @@ class VerifyRun:
         self.results: list[dict] = []
         self.bundle_extra: dict = {}
         self.use_fmu = False
+        self.stage_seconds: dict[str, float] = {}
 
     # --- the stages ------------------------------------------------------------------------
     def fmus(self) -> str | None:
@@ -239,11 +240,19 @@ class VerifyRun:
         self.prog.note(f"writing {name} failed: {type(exc).__name__}: {exc}")
 
     # --- the documents ---------------------------------------------------------------------
+    def timed(self, stage: str, fn, *args):
+        """Run a stage and record its wall time [s] (provenance stage_seconds)."""
+        t0 = time.perf_counter()
+        try:
+            return fn(*args)
+        finally:
+            self.stage_seconds[stage] = round(time.perf_counter() - t0, 3)
+
     def provenance(self) -> dict:
         return {"git_commit": _git_commit(), "packages": _packages(),
                 "fmu_sha256": {k: v.get("sha256") for k, v in self.fmu_info.items()}, "seed": self.seed,
                 "started": self.started, "duration_s": time.perf_counter() - self.t0, "quick": self.quick,
-                "workers": self.jobs, "tasks_via_fmu": self.use_fmu}
+                "workers": self.jobs, "tasks_via_fmu": self.use_fmu, "stage_seconds": dict(self.stage_seconds)}
 
     def document(self) -> dict:
         for v in self.verdicts:
@@ -339,13 +348,13 @@ def run_verify(out_dir: str | Path, quick: bool = False, jobs: int = 2, seed: in
     (out / LOG_NAME).unlink(missing_ok=True)
     run = VerifyRun(out, quick, jobs, seed, progress)
     try:
-        cfmu = run.fmus()
-        run.campaign(cfmu)
-        run.task_verdicts()
-        run.campaign_verdicts()
-        run.analysis_verdicts()
-        run.exploration()
-        return run.write_all(junit)
+        cfmu = run.timed("fmus", run.fmus)
+        run.timed("campaign", run.campaign, cfmu)
+        run.timed("task verdicts", run.task_verdicts)
+        run.timed("campaign verdicts", run.campaign_verdicts)
+        run.timed("analyses", run.analysis_verdicts)
+        run.timed("exploration", run.exploration)
+        return run.timed("documents", run.write_all, junit)
     except BaseException as exc:
         run.crashed(exc)
         raise
