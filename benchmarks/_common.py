@@ -66,14 +66,7 @@ def machine_line(info: dict) -> str:
 
 
 def write_json_atomic(path: str, payload: dict) -> None:
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = str(target) + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(payload, f, indent=2)
-        f.write("\n")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, target)
+    """``payload`` as indented JSON, written atomically (reports.atomic)."""
+    from reports.atomic import atomic_write_text
 
-
+    atomic_write_text(path, json.dumps(payload, indent=2) + "\n")

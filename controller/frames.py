@@ -1,4 +1,7 @@
-"""Frames, names and the few SO(3) helpers the control laws use.
+"""Frames, names and the SO(3) helpers of jetcub: one home for the controller, the verification
+and the writers. (The plant keeps its own few rotation conversions at the DART boundary on
+purpose: it is the reference the controller is checked against and shares no code with it;
+tests compare the two.)
 
 Glossary (one convention for all of jetcub; DART's and pinocchio's conventions are converted at
 their wrapper boundaries and nowhere else):
@@ -22,7 +25,22 @@ their wrapper boundaries and nowhere else):
   s, ds      joint positions [rad] and velocities [rad/s], in CONTROLLED_JOINTS order.
   T, dT      jet thrusts [N] and their rates [N/s], in jet order.
 
-Attitude angles (roll, pitch, yaw) are ZYX: I_R_B = Rz(yaw) Ry(pitch) Rx(roll).
+  F          the flight frame: I turned by ATTITUDE_YAW_OFFSET = π about z_I (I_R_F = Rz(π)).
+
+Two kinds of angles, two names:
+
+  rpy        ZYX angles (roll, pitch, yaw) of a rotation relative to the frame it is expressed
+             in: R = Rz(yaw) Ry(pitch) Rx(roll) (:func:`rpy_to_R`, :func:`R_to_rpy`; also the
+             URDF's fixed-axis <origin rpy>).
+  attitude   the scenario attitude: ZYX angles of B measured from the flight frame F,
+             I_R_B = I_R_F Rz(yaw) Ry(pitch) Rx(roll) (:func:`attitude_to_R`,
+             :func:`R_to_attitude`). These are the angles of the paper's scenarios and of every
+             plotted roll/pitch/yaw: attitude (0, 0, 0) is the upright robot facing +x_I (its
+             forward axis is -x_B), pitch -60° leans it head first towards +x_I, yaw +90° faces
+             +y_I (see ``controller.references`` for why the offset is a left factor).
+
+Rotation vectors r = θ a (unit axis a, angle θ [rad]): :func:`so3_exp`, :func:`so3_log`,
+:func:`axis_angle_to_R`; quaternions are (x, y, z, w) (Foxglove's and scipy's order).
 """
 
 from __future__ import annotations
@@ -61,9 +79,69 @@ def rpy_to_R(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 
 def R_to_rpy(R: np.ndarray) -> np.ndarray:
-    """ZYX angles (roll, pitch, yaw) [rad] of a rotation matrix; pitch in [-π/2, π/2]."""
+    """ZYX angles (roll, pitch, yaw) [rad] of a rotation matrix; pitch in [-π/2, π/2]. At gimbal
+    lock (|cos pitch| < 1e-9) roll is 0 and the whole turn about z is put in yaw."""
     pitch = np.arctan2(-R[2, 0], np.hypot(R[0, 0], R[1, 0]))
+    if abs(np.cos(pitch)) < 1e-9:
+        return np.array([0.0, pitch, np.arctan2(-R[0, 1], R[1, 1])])
     return np.array([np.arctan2(R[2, 1], R[2, 2]), pitch, np.arctan2(R[1, 0], R[0, 0])])
+
+
+def axis_angle_to_R(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues: exp(angle S(axis/|axis|)) [angle in rad, axis any non-zero vector]."""
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    K = skew(a)
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
+
+
+def so3_exp(r: np.ndarray) -> np.ndarray:
+    """exp(S(r)): rotation matrix of a rotation vector r [rad] (Rodrigues; a second-order series
+    below |r| = 1e-8)."""
+    theta = math.sqrt(float(r @ r))
+    K = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    if theta < 1e-8:
+        return np.eye(3) + K + 0.5 * K @ K
+    return np.eye(3) + (math.sin(theta) / theta) * K + ((1 - math.cos(theta)) / theta**2) * K @ K
+
+
+def so3_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vector r [rad], |r| ≤ π, with exp(S(r)) = R (inverse of :func:`so3_exp`; near π the
+    axis is read from the symmetric part (1 − cos θ) a aᵀ)."""
+    c = max(-1.0, min(1.0, 0.5 * (np.trace(R) - 1.0)))
+    theta = math.acos(c)
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if theta < 1e-6:
+        return w * (1.0 + theta**2 / 6.0)
+    if math.pi - theta < 1e-4:
+        S = 0.5 * (R + R.T) - c * np.eye(3)
+        i = int(np.argmax(np.diag(S)))
+        a = S[:, i] / math.sqrt(S[i, i] * (1.0 - c))
+        return theta * (a if a @ w >= 0 else -a)
+    return (theta / math.sin(theta)) * w
+
+
+def quat_rate(q: np.ndarray, B_omega: np.ndarray) -> np.ndarray:
+    """q̇ = ½ q ⊗ (B_omega, 0) for q = (x, y, z, w) and the body-frame angular velocity [rad/s]."""
+    x, y, z, w = q
+    wx, wy, wz = B_omega
+    return 0.5 * np.array([w * wx + y * wz - z * wy, w * wy + z * wx - x * wz, w * wz + x * wy - y * wx,
+                           -(x * wx + y * wy + z * wz)])
+
+
+def quat_x_to(v: np.ndarray) -> np.ndarray:
+    """Quaternion (x, y, z, w) of the shortest rotation taking +x onto the direction of ``v``
+    (a Foxglove ArrowPrimitive points along +x of its pose). Zero or non-finite ``v``: identity."""
+    v = np.asarray(v, dtype=float)
+    n = np.linalg.norm(v)
+    if not np.isfinite(n) or n == 0.0:
+        return np.array([0.0, 0.0, 0.0, 1.0])
+    d = v / n
+    w = 1.0 + d[0]
+    if w < 1e-12:  # v along -x: half turn about z
+        return np.array([0.0, 0.0, 1.0, 0.0])
+    q = np.array([0.0, -d[2], d[1], w])  # axis x × d = (0, -d_z, d_y)
+    return q / np.linalg.norm(q)
 
 
 def quat_xyzw_to_R(q: np.ndarray) -> np.ndarray:

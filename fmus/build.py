@@ -74,6 +74,8 @@ import zipfile
 from importlib.metadata import version
 from pathlib import Path
 
+from reports.atomic import atomic_path
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 DEFAULT_OUT = HERE / "build"
@@ -263,20 +265,13 @@ def build_fmu(kind: str, urdf, out_dir=None) -> Path:
         inner = f"{spec['model']}_pythonfmu.so"
         shim = Path(tmp) / f"{spec['model']}.so"
         _compile_shim(kind, inner, shim, env)
-        fd, tmp_out = tempfile.mkstemp(prefix=f".{spec['model']}.", suffix=".fmu.tmp", dir=out_dir)
-        os.close(fd)
-        try:
-            binary = f"binaries/linux64/{spec['model']}.so"
-            with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp_out, "w", zipfile.ZIP_DEFLATED) as dst:
-                for item in src.infolist():
-                    data = src.read(item)
-                    dst.writestr(f"binaries/linux64/{inner}" if item.filename == binary else item, data)
-                dst.write(shim, binary)
-            os.chmod(tmp_out, 0o644)  # mkstemp creates 0600
-            os.replace(tmp_out, out_dir / f"{spec['model']}.fmu")
-        except BaseException:
-            Path(tmp_out).unlink(missing_ok=True)
-            raise
+        binary = f"binaries/linux64/{spec['model']}.so"
+        with atomic_path(out_dir / f"{spec['model']}.fmu") as tmp_out, zipfile.ZipFile(fmu) as src, \
+                zipfile.ZipFile(tmp_out, "w", zipfile.ZIP_DEFLATED) as dst:
+            for item in src.infolist():
+                data = src.read(item)
+                dst.writestr(f"binaries/linux64/{inner}" if item.filename == binary else item, data)
+            dst.write(shim, binary)
     return out_dir / f"{spec['model']}.fmu"
 
 

@@ -41,7 +41,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ._atomic import atomic_write_text
+from .atomic import atomic_write_text
 from .paper import STABLE_RANGES
 from .trace import Trace
 from .validation import SchemaError, _all_set, _Checker, _json_able, _read_json, _show  # noqa: F401

@@ -88,6 +88,6 @@ def layout_json() -> str:
 
 
 if __name__ == "__main__":
-    from ._atomic import atomic_write_text
+    from .atomic import atomic_write_text
 
     print(atomic_write_text(LAYOUT_PATH, layout_json()))

@@ -50,8 +50,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ._atomic import atomic_path, atomic_write_text
-from ._rot import R_to_quat_xyzw, quat_x_to
+from .atomic import atomic_path, atomic_write_text
+from controller.frames import R_to_quat_xyzw, quat_x_to
 from .foxglove_layout import layout_json
 from .bundle import trace_problems
 from .trace import Trace

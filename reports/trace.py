@@ -47,7 +47,7 @@ class Trace:
 
     def save(self, path: str | Path) -> Path:
         """Write ``path`` (.npz) atomically: temporary file in the same directory, then rename."""
-        from ._atomic import atomic_path
+        from .atomic import atomic_path
 
         path = Path(path)
         with atomic_path(path) as tmp:

@@ -26,7 +26,7 @@ THIRD_PARTY = {
 PROJECT = {
     "controller": {"controller"},
     "plant": {"plant"},
-    "fmus": {"fmus", "controller", "plant"},
+    "fmus": {"fmus", "controller", "plant", "reports.atomic"},
     "reports": {"reports", "controller.paper", "controller.frames"},
     "verification": {"verification", "controller", "plant", "fmus", "reports"},
 }

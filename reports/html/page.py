@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
-from .._atomic import atomic_write_text
+from ..atomic import atomic_write_text
 from ..bundle import ReportBundle, bundle_from_dict
 from .common import MAX_POINTS, _anchor, _esc, _order
 from .figures import _fig2_section, _Figures, _run_section

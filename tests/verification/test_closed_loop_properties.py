@@ -37,7 +37,7 @@ from verification.loops.cosim import run_cosim
 from verification.search.falsify import (TARGETS, case_inputs, closed_loop_measures, exploration_bundle,
                                   exploration_traces, replay, run_falsify)
 from verification.lemma1.sampled import lemma1_steps
-from verification.lemma1.reduced_loop import axis_angle_to_R
+from controller.frames import axis_angle_to_R
 from verification.search.strategies import gains, unit_vectors
 
 MAX_OFFSET = math.radians(15.0)

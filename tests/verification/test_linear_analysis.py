@@ -14,8 +14,9 @@ import pytest
 from scipy.linalg import expm
 
 from verification.lemma1 import linear as la
-from controller.frames import quat_xyzw_to_R
-from verification.lemma1.reduced_loop import ReducedCase, inertia_near, robot_inertia, simulate, uniform_rotation_from
+from controller.frames import quat_xyzw_to_R, so3_exp, so3_log
+from verification.lemma1.cases import inertia_near, robot_inertia, uniform_rotation_from
+from verification.lemma1.model import ReducedCase, simulate
 
 I_ROBOT = robot_inertia()
 # a non-diagonal inertia with well separated eigenvalues
@@ -29,7 +30,7 @@ def test_right_jacobian_inverse_against_finite_differences_of_log():
         phi *= rng.uniform(0.1, 2.5) / np.linalg.norm(phi)
         w = rng.standard_normal(3)
         tau = 1e-6
-        num = (la.so3_log(la.so3_exp(phi) @ la.so3_exp(tau * w)) - la.so3_log(la.so3_exp(phi) @ la.so3_exp(-tau * w))) / (2 * tau)
+        num = (so3_log(so3_exp(phi) @ so3_exp(tau * w)) - so3_log(so3_exp(phi) @ so3_exp(-tau * w))) / (2 * tau)
         np.testing.assert_allclose(la.right_jacobian_inv(phi) @ w, num, rtol=1e-7, atol=1e-8)
 
 
@@ -81,13 +82,13 @@ def test_small_error_nonlinear_trajectory_follows_the_linear_model():
     """0.5° initial error, constant R_d: the nonlinear reduced loop (DOP853, shipped law) and
     exp(A t) x0 agree to second order in the error (|Δφ| ≤ 1e-2 |φ0| over 5 s)."""
     phi0 = np.radians(0.5) * np.array([0.6, -0.48, 0.64])
-    case = ReducedCase(G_B_I0=I_TILTED, c0=40.0, c1=60.0, E0=la.so3_exp(phi0), reference="constant")
+    case = ReducedCase(G_B_I0=I_TILTED, c0=40.0, c1=60.0, E0=so3_exp(phi0), reference="constant")
     run = simulate(case, 5.0, 0.5)
     A = la.linear_A(I_TILTED, 40.0, 60.0)
     x0 = np.concatenate([phi0, np.zeros(6)])
     for t in run.t:
         y = run.state_at(float(t))
-        phi = la.so3_log(quat_xyzw_to_R(y[:4]))
+        phi = so3_log(quat_xyzw_to_R(y[:4]))
         np.testing.assert_allclose(phi, (expm(A * t) @ x0)[:3], atol=1e-2 * np.linalg.norm(phi0))
 
 

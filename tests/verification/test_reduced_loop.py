@@ -1,4 +1,4 @@
-"""The reduced attitude loop (17)+(18) of Lemma 1 and its checks (verification/lemma1/reduced_loop.py),
+"""The reduced attitude loop (17)+(18) of Lemma 1 and its checks (verification/lemma1/{model,cases,checks}.py),
 on the shipped control-law functions (controller.laws), scipy's DOP853 and the analytic Task 1
 reference. Every check here can fail: the "power" tests show a failing case for each."""
 
@@ -12,11 +12,14 @@ import pytest
 from hypothesis import given
 
 from controller.frames import quat_xyzw_to_R, skew
-from verification.lemma1 import reduced_loop as rl
+from verification.lemma1 import cases as rc
+from verification.lemma1 import checks as rk
+from controller import frames as fr
+from verification.lemma1 import model as rm
 from verification.search.explore import replay, run_explore
 from verification.search.strategies import reduced_cases
 
-I_ROBOT = rl.robot_inertia()
+I_ROBOT = rc.robot_inertia()
 
 
 def test_quaternion_rate_is_the_body_kinematics_17a():
@@ -26,17 +29,17 @@ def test_quaternion_rate_is_the_body_kinematics_17a():
         q = rng.standard_normal(4)
         q /= np.linalg.norm(q)
         w = rng.standard_normal(3)
-        qd = rl.quat_rate(q, w)
+        qd = fr.quat_rate(q, w)
         tau = 1e-6
         dR = (quat_xyzw_to_R(q + tau * qd) - quat_xyzw_to_R(q - tau * qd)) / (2 * tau)
         np.testing.assert_allclose(dR, quat_xyzw_to_R(q) @ skew(w), atol=1e-8)
         assert abs(q @ qd) < 1e-15
 
 
-@pytest.mark.parametrize("reference", rl.REFERENCES)
+@pytest.mark.parametrize("reference", rm.REFERENCES)
 def test_run_stays_on_SO3_and_keeps_eq15(reference):
-    case = rl.random_case(np.random.default_rng(3), I_ROBOT, math.radians(120.0), reference)
-    run = rl.simulate(case, 2.5, 0.1)
+    case = rc.random_case(np.random.default_rng(3), I_ROBOT, math.radians(120.0), reference)
+    run = rm.simulate(case, 2.5, 0.1)
     assert run.quat_norm_drift < 1e-9
     for t in run.t:
         y = run.state_at(float(t))
@@ -50,22 +53,22 @@ def test_run_stays_on_SO3_and_keeps_eq15(reference):
 def test_L1_REDUCED_property(case):
     """L1-REDUCED for any drawn case (I_0 near the robot's, c0, c1 in [30, 75], errors up to 120°,
     tracked or constant R_d), over 1.5 s."""
-    run = rl.simulate(case, 1.5, 0.02)
-    m, arrays = rl.l1_margins(run)
-    assert rl.l1_violations(run, arrays, 0) == []
+    run = rm.simulate(case, 1.5, 0.02)
+    m, arrays = rk.l1_margins(run)
+    assert rk.l1_violations(run, arrays, 0) == []
     assert m.n_dvdt > 50
 
 
 def test_check_l1_reduced_quick_passes_and_is_deterministic():
-    a = rl.check_l1_reduced(np.random.default_rng(11), quick=True, G_B_I_ref=I_ROBOT)
+    a = rk.check_l1_reduced(np.random.default_rng(11), quick=True, G_B_I_ref=I_ROBOT)
     assert a.passed, a.violations[:3]
     m = a.measured
-    assert m["worst_vdot_ratio"] <= rl.VDOT_TOL and m["worst_eq22_23_rel"] <= rl.EQ22_23_RTOL
-    assert m["worst_dvdt_rel"] <= rl.DVDT_RTOL
+    assert m["worst_vdot_ratio"] <= rk.VDOT_TOL and m["worst_eq22_23_rel"] <= rk.EQ22_23_RTOL
+    assert m["worst_dvdt_rel"] <= rk.DVDT_RTOL
     json.dumps(a.to_dict())
-    b = rl.check_l1_reduced(np.random.default_rng(11), quick=True, G_B_I_ref=I_ROBOT)
+    b = rk.check_l1_reduced(np.random.default_rng(11), quick=True, G_B_I_ref=I_ROBOT)
     assert json.dumps(a.to_dict()) == json.dumps(b.to_dict())  # bit for bit
-    c = rl.check_l1_reduced(np.random.default_rng(12), quick=True, G_B_I_ref=I_ROBOT, n_cases=1)
+    c = rk.check_l1_reduced(np.random.default_rng(12), quick=True, G_B_I_ref=I_ROBOT, n_cases=1)
     assert c.measured["cases"][0]["c0"] != a.measured["cases"][0]["c0"]
 
 
@@ -74,22 +77,22 @@ def test_L1_checks_have_power_with_the_papers_printed_c1_term():
     indefinite (eq18a_form_min_eig < 0); started on its negative direction, V̇ > 0 and (22) ≠ (23):
     l1_violations reports both, while (22) still equals the numerical dV/dt (the chain rule)."""
     c0, c1 = 30.0, 75.0
-    I1 = rl.inertia_near(I_ROBOT, np.array([0.3, 1.0, 1.0]), np.zeros(3))  # the light axis 70 % lighter
-    assert rl.eq18a_form_min_eig(I_ROBOT, I1, c0, c1) < 0
+    I1 = rc.inertia_near(I_ROBOT, np.array([0.3, 1.0, 1.0]), np.zeros(3))  # the light axis 70 % lighter
+    assert rk.eq18a_form_min_eig(I_ROBOT, I1, c0, c1) < 0
     P, P1 = np.linalg.inv(I_ROBOT), np.linalg.inv(I1)
     X = -0.5 * c1 * (P - P1)
     lam, vec = np.linalg.eigh(np.block([[c0 * P, X], [X.T, c1 * P1]]))
     a, b = vec[:3, 0], vec[3:, 0]  # a = h̃̇ + skv (skv = 0 at E0 = 1), b = h̃
-    case = rl.ReducedCase(G_B_I0=I_ROBOT, c0=c0, c1=c1, omega_tilde0=P @ b, h_tilde_dot0=a, reference="constant")
-    run = rl.simulate(case, 0.5, 0.01, inertia=rl.InertiaPath(np.array([0.0, 10.0]), np.array([I1, I1])))
+    case = rm.ReducedCase(G_B_I0=I_ROBOT, c0=c0, c1=c1, omega_tilde0=P @ b, h_tilde_dot0=a, reference="constant")
+    run = rm.simulate(case, 0.5, 0.01, inertia=rm.InertiaPath(np.array([0.0, 10.0]), np.array([I1, I1])))
     assert run.Vdot[0] > 0
-    m, arrays = rl.l1_margins(run)
-    kinds = {v.quantity for v in rl.l1_violations(run, arrays, 0)}
+    m, arrays = rk.l1_margins(run)
+    kinds = {v.quantity for v in rk.l1_violations(run, arrays, 0)}
     assert kinds == {"(22) vs (23): relative difference", "Vdot(22) <= 1e-9 max(1, V)"}
-    assert m.dvdt <= rl.DVDT_RTOL
+    assert m.dvdt <= rk.DVDT_RTOL
     # and the same state with the proof's I_0⁻¹ has no violation
-    run0 = rl.simulate(case, 0.5, 0.01)
-    assert rl.l1_violations(run0, rl.l1_margins(run0)[1], 0) == []
+    run0 = rm.simulate(case, 0.5, 0.01)
+    assert rk.l1_violations(run0, rk.l1_margins(run0)[1], 0) == []
 
 
 def test_l1_local_small_configs_pass_and_fail():
@@ -97,35 +100,35 @@ def test_l1_local_small_configs_pass_and_fail():
     rate (0.5 1/s) predicts, within the 1.5× bound; from 178° (far outside the linear region) it
     takes 2.5× the prediction: the rate requirement fails. Along Task 1's R_d(t) the Floquet rate
     (0.13 1/s) is the prediction, and the loop meets it."""
-    ok = rl.check_l1_local(np.random.default_rng(0), G_B_I_ref=I_ROBOT, required_deg=(60.0,), gains=((52.5, 52.5),),
+    ok = rk.check_l1_local(np.random.default_rng(0), G_B_I_ref=I_ROBOT, required_deg=(60.0,), gains=((52.5, 52.5),),
                            references=("constant",), scan_deg=())
     assert ok.passed and ok.measured["largest_converged_initial_error_deg"] == 60.0
     run = ok.measured["runs"][0]
     assert run["linear_rate"] == pytest.approx(0.5, rel=1e-9) and run["predicted_time_s"] == pytest.approx(
         math.log(60.0) / 0.5, rel=1e-9)
     assert run["convergence_time_s"] <= 1.5 * run["predicted_time_s"]
-    bad = rl.check_l1_local(np.random.default_rng(0), G_B_I_ref=I_ROBOT, required_deg=(178.0,), gains=((52.5, 52.5),),
+    bad = rk.check_l1_local(np.random.default_rng(0), G_B_I_ref=I_ROBOT, required_deg=(178.0,), gains=((52.5, 52.5),),
                             references=("constant",), scan_deg=())
     assert not bad.passed
     v = bad.violations[0]
     assert v.value > v.bound == bad.measured["runs"][0]["bound_s"]
     run = bad.measured["runs"][0]
     assert not run["within_bound"] and (run["convergence_time_s"] is None or run["convergence_time_s"] > v.bound)
-    tr = rl.check_l1_local(np.random.default_rng(0), G_B_I_ref=I_ROBOT, required_deg=(30.0,), gains=((52.5, 52.5),),
+    tr = rk.check_l1_local(np.random.default_rng(0), G_B_I_ref=I_ROBOT, required_deg=(30.0,), gains=((52.5, 52.5),),
                            references=("task1",), scan_deg=())
     assert tr.passed and tr.measured["runs"][0]["linear_rate"] == pytest.approx(0.1297, abs=1e-3)
 
 
 def test_local_tolerance_is_tight_enough_for_a_1_degree_criterion():
-    case = rl.ReducedCase(G_B_I0=I_ROBOT, c0=40.0, c1=60.0, E0=rl.axis_angle_to_R(np.array([0.0, 1.0, 1.0]), 1.0),
+    case = rm.ReducedCase(G_B_I0=I_ROBOT, c0=40.0, c1=60.0, E0=fr.axis_angle_to_R(np.array([0.0, 1.0, 1.0]), 1.0),
                           reference="constant")
-    a = rl.simulate(case, 10.0, 1.0, rtol=rl.LOCAL_TOL, atol=rl.LOCAL_TOL)
-    b = rl.simulate(case, 10.0, 1.0, rtol=1e-11, atol=1e-11)
+    a = rm.simulate(case, 10.0, 1.0, rtol=rm.LOCAL_TOL, atol=rm.LOCAL_TOL)
+    b = rm.simulate(case, 10.0, 1.0, rtol=1e-11, atol=1e-11)
     assert np.degrees(np.abs(a.rot_error - b.rot_error)).max() < 1e-8
 
 
 def test_inertia_drift_has_the_requested_size_and_stays_spd():
-    d = rl.InertiaDrift(I_ROBOT, rl.random_symmetric_unit(np.random.default_rng(2)), 0.4, 8.0)
+    d = rm.InertiaDrift(I_ROBOT, rc.random_symmetric_unit(np.random.default_rng(2)), 0.4, 8.0)
     ts = np.linspace(0.0, 8.0, 801)
     ratios = [np.linalg.norm(d(t) - I_ROBOT) / np.linalg.norm(I_ROBOT) for t in ts]
     assert abs(max(ratios) - 0.4) < 1e-9 and ratios[0] < 1e-15
@@ -134,12 +137,12 @@ def test_inertia_drift_has_the_requested_size_and_stays_spd():
 
 def test_inertia_path_interpolates_and_feeds_eq18a():
     ts = np.linspace(0.0, 4.0, 41)
-    drift = rl.InertiaDrift(I_ROBOT, np.diag([1.0, -1.0, 0.5]), 0.1, 4.0)
-    path = rl.InertiaPath(ts, np.array([drift(t) for t in ts]))
+    drift = rm.InertiaDrift(I_ROBOT, np.diag([1.0, -1.0, 0.5]), 0.1, 4.0)
+    path = rm.InertiaPath(ts, np.array([drift(t) for t in ts]))
     for t in ts:
         np.testing.assert_allclose(path(t), drift(t), atol=1e-12)
     np.testing.assert_allclose(path(1.05), drift(1.05), rtol=1e-4)
-    r = rl.check_eq18a_inertia(np.random.default_rng(1), G_B_I_ref=I_ROBOT, inertia_path=path, ratios=(0.1,),
+    r = rk.check_eq18a_inertia(np.random.default_rng(1), G_B_I_ref=I_ROBOT, inertia_path=path, ratios=(0.1,),
                                n_per=1, t_final=1.0)
     assert set(r.measured["by_variant"]) == {"drift 0.1", "robot inertia path"}
     assert abs(r.measured["robot_path_max_drift_ratio"] - 0.1) < 1e-3

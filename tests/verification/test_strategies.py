@@ -1,5 +1,5 @@
 """The hypothesis strategies and the numpy samplers behind them (verification/search/strategies.py,
-verification/lemma1/reduced_loop.py): the objects are what they claim (rotations, SPD, in range, inside
+verification/lemma1/{model,cases,checks}.py): the objects are what they claim (rotations, SPD, in range, inside
 the joint limits) and the uniform rotations are Haar-distributed (scipy.stats as the oracle)."""
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from scipy import stats
 
 from controller.frames import rotation_error_angle
 from verification.search import strategies as vs
-from verification.lemma1.reduced_loop import (INERTIA_SCALE_RANGE, ReducedCase, random_case, robot_inertia,
-                                       uniform_rotation_from)
+from verification.lemma1.cases import INERTIA_SCALE_RANGE, random_case, robot_inertia, uniform_rotation_from
+from verification.lemma1.model import ReducedCase
 
 I_ROBOT = robot_inertia()
 

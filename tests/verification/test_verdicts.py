@@ -111,7 +111,7 @@ def test_a_missing_task_is_an_error_for_every_task_requirement(nominal):
 
 def test_a_slow_attitude_loop_from_a_20deg_tilt_fails_TASK_ATTITUDE(urdf, nominal):
     tasks, _ = nominal
-    from verification.lemma1.reduced_loop import axis_angle_to_R
+    from controller.frames import axis_angle_to_R
 
     R0 = axis_angle_to_R(np.array([1.0, 0.0, 0.0]), math.radians(20.0)) @ make_reference("task1") \
         .sample(0.0).I_R_d
@@ -286,16 +286,16 @@ def test_fmu_validity_fails_for_a_broken_model_description_and_errors_when_a_val
 def test_l1_reduced_fails_for_the_printed_c1_term_and_l1_local_for_a_start_near_pi():
     """L1-REDUCED's (22) = (23) breaks when (18a) uses ^{G[B]}I⁻¹ (as printed) with a drifting
     inertia; L1-LOCAL's rate fails from 178° (far outside the linear region)."""
-    from verification.lemma1 import reduced_loop as rl
+    from verification.lemma1 import checks as rk
     rng = np.random.default_rng(3)
-    r = rl.check_l1_reduced(rng, quick=True)
+    r = rk.check_l1_reduced(rng, quick=True)
     assert r.passed
-    r = rl.check_l1_reduced(np.random.default_rng(3), quick=True, law={"drift_ratio": 0.3})
+    r = rk.check_l1_reduced(np.random.default_rng(3), quick=True, law={"drift_ratio": 0.3})
     assert not r.passed and r.violations
-    ok = rl.check_l1_local(np.random.default_rng(3), required_deg=(30.0,), gains=((52.5, 52.5),),
+    ok = rk.check_l1_local(np.random.default_rng(3), required_deg=(30.0,), gains=((52.5, 52.5),),
                            references=("constant",), scan_deg=())
     assert ok.passed, ok.measured["runs"]
-    far = rl.check_l1_local(np.random.default_rng(3), required_deg=(178.0,), gains=((52.5, 52.5),),
+    far = rk.check_l1_local(np.random.default_rng(3), required_deg=(178.0,), gains=((52.5, 52.5),),
                             references=("constant",), scan_deg=())
     assert not far.passed, far.measured["runs"]
 

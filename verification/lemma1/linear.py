@@ -23,7 +23,7 @@ independent of the gain. The paper's remark c1 = 2√c0 ("as for the classical c
 systems") is measured here over the c0 × c1 grid (:func:`analyse`).
 
 The module also builds the NONLINEAR loop in the same coordinates (:func:`error_rhs`, through
-``verification.lemma1.reduced_loop.ReducedLoop``, i.e. the shipped law) and its numerical Jacobian,
+``verification.lemma1.model.ReducedLoop``, i.e. the shipped law) and its numerical Jacobian,
 and python-control's ``linearize`` of it, so the linear model is checked against the real law.
 """
 
@@ -34,8 +34,9 @@ import math
 import control
 import numpy as np
 
-from controller.frames import R_to_quat_xyzw, skew
-from verification.lemma1.reduced_loop import GAIN_RANGE, ReducedCase, ReducedLoop, axis_angle_to_R, robot_inertia
+from controller.frames import R_to_quat_xyzw, skew, so3_exp
+from verification.lemma1.cases import GAIN_RANGE, robot_inertia
+from verification.lemma1.model import ReducedCase, ReducedLoop
 
 #: default grid (extends past the paper's 30 < c0, c1 < 75 on both sides)
 GRID = tuple(sorted({float(c) for c in np.arange(10.0, 121.0, 10.0)} | {75.0}))
@@ -44,22 +45,6 @@ GRID = tuple(sorted({float(c) for c in np.arange(10.0, 121.0, 10.0)} | {75.0}))
 # ---------------------------------------------------------------------------------------------
 # SO(3) helpers for the error coordinates
 # ---------------------------------------------------------------------------------------------
-
-
-def so3_exp(phi: np.ndarray) -> np.ndarray:
-    """exp(S(φ))."""
-    th = float(np.linalg.norm(phi))
-    return np.eye(3) if th == 0.0 else axis_angle_to_R(phi, th)
-
-
-def so3_log(R: np.ndarray) -> np.ndarray:
-    """φ with exp(S(φ)) = R, |φ| < π."""
-    c = min(1.0, max(-1.0, 0.5 * (np.trace(R) - 1.0)))
-    th = math.acos(c)
-    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if th < 1e-8:
-        return w * (1.0 + th * th / 6.0)
-    return w * (th / math.sin(th))
 
 
 def right_jacobian_inv(phi: np.ndarray) -> np.ndarray:

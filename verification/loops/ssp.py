@@ -24,8 +24,6 @@ fmpy master reproduces libcosim with ``run_cosim(..., plant_fmu=..., coupling="j
 
 from __future__ import annotations
 
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement, tostring
@@ -38,6 +36,7 @@ from plant.dart_plant import PlantConfig
 
 from verification.loops.closed_loop import loop_setup
 from verification.loops.cosim import MAT3, QUAT, XYZ, controller_parameters, var_names
+from reports.atomic import atomic_path
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -126,22 +125,13 @@ def write_loop_ssp(controller_fmu, plant_fmu, urdf, reference=None, params: Cont
                baseStepSize=repr(float(setup.params.period)))
     ssd = b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
 
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr("SystemStructure.ssd", ssd)
-            for name, path in fmus.items():
-                z.write(path, f"resources/{path.name}")
-            z.writestr("resources/controller.ssv",
-                       _ssv("controller", ctrl_values, {k: md["controller"][k].type for k in ctrl_values}))
-            z.writestr("resources/plant.ssv", _ssv("plant", plant_values, {k: md["plant"][k].type for k in plant_values}))
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(out) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", ssd)
+        for name, path in fmus.items():
+            z.write(path, f"resources/{path.name}")
+        z.writestr("resources/controller.ssv",
+                   _ssv("controller", ctrl_values, {k: md["controller"][k].type for k in ctrl_values}))
+        z.writestr("resources/plant.ssv", _ssv("plant", plant_values, {k: md["plant"][k].type for k in plant_values}))
     return out
 
 
