@@ -195,3 +195,24 @@ def rotation_error_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
     (m00, _, _), (_, m11, _), (_, _, m22) = (R_a.T @ R_b).tolist()
     c = 0.5 * (m00 + m11 + m22 - 1.0)
     return float(np.arccos(min(max(c, -1.0), 1.0)))
+
+
+# ---------------------------------------------------------------------------------------------
+# The scenario attitude: ZYX angles of B measured from the flight frame F (see the glossary and
+# ``controller.references`` for why the offset is a left factor)
+# ---------------------------------------------------------------------------------------------
+
+ATTITUDE_YAW_OFFSET = math.pi  # [rad] F = I turned by π about z_I; see the module docstring
+I_R_F = rpy_to_R(0.0, 0.0, ATTITUDE_YAW_OFFSET)  # rotation of the flight frame F in I
+
+
+def attitude_to_R(rpy: np.ndarray) -> np.ndarray:
+    """I_R_B (root_link) of the scenario attitude rpy = (roll, pitch, yaw) [rad] (module docstring)."""
+    r, p, y = (float(a) for a in rpy)
+    return rpy_to_R(r, p, y + ATTITUDE_YAW_OFFSET)
+
+
+def R_to_attitude(I_R_B: np.ndarray) -> np.ndarray:
+    """Scenario attitude (roll, pitch, yaw) [rad] of a root_link rotation; inverse of
+    :func:`attitude_to_R`, pitch in [-π/2, π/2], roll and yaw in (-π, π]."""
+    return R_to_rpy(I_R_F.T @ np.asarray(I_R_B, dtype=float))

@@ -18,7 +18,7 @@ head). The scenario attitude ``rpy = (roll, pitch, yaw)`` gives the ZYX angles o
 a "flight frame" F, where F is I turned by ATTITUDE_YAW_OFFSET = π about z_I:
 
     I_R_B = I_R_F · Rz(yaw) Ry(pitch) Rx(roll) = rpy_to_R(roll, pitch, yaw + ATTITUDE_YAW_OFFSET),
-    I_R_F = Rz(π)                                       (:func:`attitude_to_R`, :func:`R_to_attitude`)
+    I_R_F = Rz(π)                                       (``controller.frames.attitude_to_R``, ``R_to_attitude``)
 
 i.e. the iCub's own root_link ZYX angles with yaw shifted by 180°. So
 
@@ -52,7 +52,7 @@ smoothly (no clamping, which would create jumps in the derivatives): hover and t
 hovering, task3 keeps flying along +y, task1 keeps spinning and oscillating, chirp keeps sweeping.
 
 ``rpy`` in RefSample is the continuous (unwrapped) scenario attitude; task1's yaw grows without
-bound. Use :func:`R_to_attitude` to read angles (wrapped to (-π, π]) back from a rotation.
+bound. Use ``controller.frames.R_to_attitude`` to read angles (wrapped to (-π, π]) back from a rotation.
 
 Start-up (not specified by the paper, our choice): task1 and chirp ramp in with s(t/2) over the
 first 2 s, so at t = 0 the reference is at rest (ω = ω̇ = ω̈ = 0) and a trimmed robot at rest is
@@ -68,30 +68,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .frames import R_to_rpy, rpy_to_R
-from .paper import (CHIRP_AMPLITUDE, CHIRP_F0, CHIRP_K, FLIGHT_PITCH, FLIGHT_SPEED, HOVER_HEIGHT,  # noqa: F401
+from .frames import attitude_to_R
+from .paper import (CHIRP_AMPLITUDE, CHIRP_F0, CHIRP_K, FLIGHT_PITCH, FLIGHT_SPEED, HOVER_HEIGHT,
                     MANOEUVRE_DURATION,
                     TASK1_AMPLITUDE, TASK1_FREQUENCY, TASK1_YAW_RATE, TASK2_YAW_CHANGE, TASK2_YAW_DELAY, TASK3_TURN)
-
-# ---------------------------------------------------------------------------------------------
-# Attitude convention
-# ---------------------------------------------------------------------------------------------
-
-ATTITUDE_YAW_OFFSET = math.pi  # [rad] F = I turned by π about z_I; see the module docstring
-I_R_F = rpy_to_R(0.0, 0.0, ATTITUDE_YAW_OFFSET)  # rotation of the flight frame F in I
-
-
-def attitude_to_R(rpy: np.ndarray) -> np.ndarray:
-    """I_R_B (root_link) of the scenario attitude rpy = (roll, pitch, yaw) [rad] (module docstring)."""
-    r, p, y = (float(a) for a in rpy)
-    return rpy_to_R(r, p, y + ATTITUDE_YAW_OFFSET)
-
-
-def R_to_attitude(I_R_B: np.ndarray) -> np.ndarray:
-    """Scenario attitude (roll, pitch, yaw) [rad] of a root_link rotation; inverse of
-    :func:`attitude_to_R`, pitch in [-π/2, π/2], roll and yaw in (-π, π]."""
-    return R_to_rpy(I_R_F.T @ np.asarray(I_R_B, dtype=float))
-
 
 # ---------------------------------------------------------------------------------------------
 # Truncated Taylor jets: (f, f', f'', f''') of a function of t

@@ -11,17 +11,11 @@ import pytest
 from scipy.integrate import quad
 from scipy.optimize import brentq
 
-from controller.frames import rpy_to_R, vee
+from controller.frames import ATTITUDE_YAW_OFFSET, R_to_attitude, attitude_to_R, rpy_to_R, vee
+from controller.paper import CHIRP_AMPLITUDE, CHIRP_F0, CHIRP_K, FLIGHT_SPEED
 from controller.references import (
-    ATTITUDE_YAW_OFFSET,
-    CHIRP_AMPLITUDE,
-    CHIRP_F0,
-    CHIRP_K,
-    FLIGHT_SPEED,
     REFERENCES,
     Jet,
-    R_to_attitude,
-    attitude_to_R,
     body_rate_jets,
     chirp_frequency,
     make_reference,

@@ -304,7 +304,7 @@ def fly(fmu_path: Path, urdf, duration: float, roll0: float = 0.0) -> dict:
     import pinocchio as pin
 
     from controller.frames import R_to_quat_xyzw
-    from controller.references import attitude_to_R
+    from controller.frames import attitude_to_R
     from plant.dart_plant import JetPlant
 
     plant = JetPlant(urdf)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from controller.frames import R_to_quat_xyzw, rotation_error_angle
-from controller.references import R_to_attitude
+from controller.frames import R_to_attitude
 from controller.laws import FlightController, Measurement, RefPoint
 from controller.model import RobotModel
 from controller.posture import PostureSchedule
