@@ -31,10 +31,11 @@ test: $(STAMP)
 	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_plant.py
-	$(BIN)/python benchmarks/bench_model.py
-	$(BIN)/python benchmarks/bench_closed_loop.py
-	$(BIN)/python benchmarks/bench_fmu.py
+	$(BIN)/python benchmarks/bench_plant.py --json $(OUT)/bench/plant.json
+	$(BIN)/python benchmarks/bench_model.py --json $(OUT)/bench/model.json
+	$(BIN)/python benchmarks/bench_closed_loop.py --json $(OUT)/bench/closed_loop.json
+	$(BIN)/python benchmarks/bench_fmu.py --json $(OUT)/bench/fmu.json
+	@$(BIN)/python benchmarks/goals.py --bench $(OUT)/bench --verify $(OUT)/verify --quick $(OUT)/verify-quick
 
 clean:
 	rm -rf $(VENV) $(OUT) fmus/build .pytest_cache
