@@ -15,12 +15,9 @@ from scipy.linalg import expm
 
 from verification.lemma1 import linear as la
 from controller.frames import quat_xyzw_to_R, so3_exp, so3_log
-from verification.lemma1.cases import inertia_near, robot_inertia, uniform_rotation_from
+from verification.lemma1.cases import uniform_rotation_from
 from verification.lemma1.model import ReducedCase, simulate
 
-I_ROBOT = robot_inertia()
-# a non-diagonal inertia with well separated eigenvalues
-I_TILTED = inertia_near(I_ROBOT, np.array([1.2, 0.8, 1.1]), np.array([0.1, -0.2, 0.15]))
 
 
 def test_right_jacobian_inverse_against_finite_differences_of_log():
@@ -34,23 +31,24 @@ def test_right_jacobian_inverse_against_finite_differences_of_log():
         np.testing.assert_allclose(la.right_jacobian_inv(phi) @ w, num, rtol=1e-7, atol=1e-8)
 
 
-@pytest.mark.parametrize("I0", [I_ROBOT, I_TILTED], ids=["robot", "tilted"])
+@pytest.mark.parametrize("I0_fixture", ["I_ROBOT", "I_TILTED"], ids=["robot", "tilted"])
 @pytest.mark.parametrize("c0,c1", [(30.0, 75.0), (75.0, 30.0), (50.0, 2 * math.sqrt(50.0))])
-def test_linearisation_equals_numerical_jacobian_of_the_nonlinear_loop(I0, c0, c1):
+def test_linearisation_equals_numerical_jacobian_of_the_nonlinear_loop(I0_fixture, c0, c1, request):
+    I0 = request.getfixturevalue(I0_fixture)
     A = la.linear_A(I0, c0, c1)
     R_d = uniform_rotation_from(0.3, 0.6, 0.9)  # constant R_d anywhere: the same error dynamics
     J = la.numerical_jacobian(I0, c0, c1, I_R_d=R_d)
     assert np.abs(A - J).max() <= 1e-8 * np.abs(A).max(), np.abs(A - J).max()
 
 
-def test_python_control_linearize_agrees():
+def test_python_control_linearize_agrees(I_TILTED):
     sys = la.nonlinear_system(I_TILTED, 40.0, 60.0)
     lin = control.linearize(sys, np.zeros(9), np.zeros(0))
     A = la.linear_A(I_TILTED, 40.0, 60.0)
     assert np.abs(lin.A - A).max() <= 1e-6 * np.abs(A).max()
 
 
-def test_the_jacobian_check_can_fail_away_from_the_equilibrium():
+def test_the_jacobian_check_can_fail_away_from_the_equilibrium(I_ROBOT):
     """At a 0.5 rad (29°) error the Jacobian is not the hover linearisation (the check has power)."""
     x0 = np.concatenate([np.array([0.5, 0.0, 0.0]), np.zeros(6)])
     J = la.numerical_jacobian(I_ROBOT, 50.0, 50.0, x0=x0)
@@ -58,7 +56,7 @@ def test_the_jacobian_check_can_fail_away_from_the_equilibrium():
 
 
 @pytest.mark.parametrize("c0,c1", [(30.0, 30.0), (30.0, 75.0), (75.0, 30.0), (52.5, 52.5)])
-def test_poles_are_the_roots_of_the_per_axis_polynomial(c0, c1):
+def test_poles_are_the_roots_of_the_per_axis_polynomial(c0, c1, I_TILTED):
     poles = list(np.linalg.eigvals(la.linear_A(I_TILTED, c0, c1)))
     roots = np.concatenate([np.roots(la.axis_polynomial(1.0 / lam, c0, c1)) for lam in np.linalg.eigvalsh(I_TILTED)])
     for r in roots:  # match each root to the nearest unused pole
@@ -67,7 +65,7 @@ def test_poles_are_the_roots_of_the_per_axis_polynomial(c0, c1):
         poles.pop(j)
 
 
-def test_equal_gains_factor_exactly():
+def test_equal_gains_factor_exactly(I_ROBOT):
     """c0 = c1 = c: χ_p(s) = (s + c p)(s² + s + p) — slow pair ω_n = √p, ζ = 1/(2√p), any c."""
     for c in (10.0, 52.5, 120.0):
         m = la.modes(I_ROBOT, c, c)
@@ -78,7 +76,7 @@ def test_equal_gains_factor_exactly():
         assert abs(m["slowest_rate"] - 0.5) < 1e-9  # every p > 1/4 for the robot
 
 
-def test_small_error_nonlinear_trajectory_follows_the_linear_model():
+def test_small_error_nonlinear_trajectory_follows_the_linear_model(I_TILTED):
     """0.5° initial error, constant R_d: the nonlinear reduced loop (DOP853, shipped law) and
     exp(A t) x0 agree to second order in the error (|Δφ| ≤ 1e-2 |φ0| over 5 s)."""
     phi0 = np.radians(0.5) * np.array([0.6, -0.48, 0.64])
@@ -92,7 +90,7 @@ def test_small_error_nonlinear_trajectory_follows_the_linear_model():
         np.testing.assert_allclose(phi, (expm(A * t) @ x0)[:3], atol=1e-2 * np.linalg.norm(phi0))
 
 
-def test_analysis_report():
+def test_analysis_report(I_ROBOT):
     r = la.analyse(I_ROBOT)
     json.dumps(r)  # JSON-able
     assert r["summary_grid"]["all_stable"]  # Routh–Hurwitz: every positive gain is stable

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 from hypothesis import given
+from hypothesis import strategies as st
 
 from controller.frames import quat_xyzw_to_R, skew
 from verification.lemma1 import cases as rc
@@ -19,7 +20,6 @@ from verification.lemma1 import model as rm
 from verification.search.explore import replay, run_explore
 from verification.search.strategies import reduced_cases
 
-I_ROBOT = rc.robot_inertia()
 
 
 def test_quaternion_rate_is_the_body_kinematics_17a():
@@ -37,7 +37,7 @@ def test_quaternion_rate_is_the_body_kinematics_17a():
 
 
 @pytest.mark.parametrize("reference", rm.REFERENCES)
-def test_run_stays_on_SO3_and_keeps_eq15(reference):
+def test_run_stays_on_SO3_and_keeps_eq15(reference, I_ROBOT):
     case = rc.random_case(np.random.default_rng(3), I_ROBOT, math.radians(120.0), reference)
     run = rm.simulate(case, 2.5, 0.1)
     assert run.quat_norm_drift < 1e-9
@@ -49,7 +49,7 @@ def test_run_stays_on_SO3_and_keeps_eq15(reference):
     assert len(run.segments) == (2 if reference == "task1" else 1)
 
 
-@given(reduced_cases(I_ROBOT))
+@given(st.deferred(lambda: reduced_cases(rc.robot_inertia())))
 def test_L1_REDUCED_property(case):
     """L1-REDUCED for any drawn case (I_0 near the robot's, c0, c1 in [30, 75], errors up to 120°,
     tracked or constant R_d), over 1.5 s."""
@@ -59,7 +59,7 @@ def test_L1_REDUCED_property(case):
     assert m.n_dvdt > 50
 
 
-def test_check_l1_reduced_quick_passes_and_is_deterministic():
+def test_check_l1_reduced_quick_passes_and_is_deterministic(I_ROBOT):
     a = rk.check_l1_reduced(np.random.default_rng(11), quick=True, G_B_I_ref=I_ROBOT)
     assert a.passed, a.violations[:3]
     m = a.measured
@@ -72,7 +72,7 @@ def test_check_l1_reduced_quick_passes_and_is_deterministic():
     assert c.measured["cases"][0]["c0"] != a.measured["cases"][0]["c0"]
 
 
-def test_L1_checks_have_power_with_the_papers_printed_c1_term():
+def test_L1_checks_have_power_with_the_papers_printed_c1_term(I_ROBOT):
     """With ^{G[B]}I⁻¹ ≠ I_0⁻¹ in the c1 term (the paper's print) the quadratic form of V̇ can be
     indefinite (eq18a_form_min_eig < 0); started on its negative direction, V̇ > 0 and (22) ≠ (23):
     l1_violations reports both, while (22) still equals the numerical dV/dt (the chain rule)."""
@@ -95,7 +95,7 @@ def test_L1_checks_have_power_with_the_papers_printed_c1_term():
     assert rk.l1_violations(run0, rk.l1_margins(run0)[1], 0) == []
 
 
-def test_l1_local_small_configs_pass_and_fail():
+def test_l1_local_small_configs_pass_and_fail(I_ROBOT):
     """Constant R_d from 60°, c0 = c1 = 52.5: the error falls below 1° at about the time the linear
     rate (0.5 1/s) predicts, within the 1.5× bound; from 178° (far outside the linear region) it
     takes 2.5× the prediction: the rate requirement fails. Along Task 1's R_d(t) the Floquet rate
@@ -119,7 +119,7 @@ def test_l1_local_small_configs_pass_and_fail():
     assert tr.passed and tr.measured["runs"][0]["linear_rate"] == pytest.approx(0.1297, abs=1e-3)
 
 
-def test_local_tolerance_is_tight_enough_for_a_1_degree_criterion():
+def test_local_tolerance_is_tight_enough_for_a_1_degree_criterion(I_ROBOT):
     case = rm.ReducedCase(G_B_I0=I_ROBOT, c0=40.0, c1=60.0, E0=fr.axis_angle_to_R(np.array([0.0, 1.0, 1.0]), 1.0),
                           reference="constant")
     a = rm.simulate(case, 10.0, 1.0, rtol=rm.LOCAL_TOL, atol=rm.LOCAL_TOL)
@@ -127,7 +127,7 @@ def test_local_tolerance_is_tight_enough_for_a_1_degree_criterion():
     assert np.degrees(np.abs(a.rot_error - b.rot_error)).max() < 1e-8
 
 
-def test_inertia_drift_has_the_requested_size_and_stays_spd():
+def test_inertia_drift_has_the_requested_size_and_stays_spd(I_ROBOT):
     d = rm.InertiaDrift(I_ROBOT, rc.random_symmetric_unit(np.random.default_rng(2)), 0.4, 8.0)
     ts = np.linspace(0.0, 8.0, 801)
     ratios = [np.linalg.norm(d(t) - I_ROBOT) / np.linalg.norm(I_ROBOT) for t in ts]
@@ -135,7 +135,7 @@ def test_inertia_drift_has_the_requested_size_and_stays_spd():
     assert min(np.linalg.eigvalsh(d(t)).min() for t in ts) > 0
 
 
-def test_inertia_path_interpolates_and_feeds_eq18a():
+def test_inertia_path_interpolates_and_feeds_eq18a(I_ROBOT):
     ts = np.linspace(0.0, 4.0, 41)
     drift = rm.InertiaDrift(I_ROBOT, np.diag([1.0, -1.0, 0.5]), 0.1, 4.0)
     path = rm.InertiaPath(ts, np.array([drift(t) for t in ts]))

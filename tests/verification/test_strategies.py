@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 from hypothesis import given
+from hypothesis import strategies as st
 from scipy import stats
 
 from controller.frames import rotation_error_angle
@@ -17,7 +18,6 @@ from verification.search import strategies as vs
 from verification.lemma1.cases import INERTIA_SCALE_RANGE, random_case, robot_inertia, uniform_rotation_from
 from verification.lemma1.model import ReducedCase
 
-I_ROBOT = robot_inertia()
 
 
 def assert_rotation(R):
@@ -53,8 +53,8 @@ def test_rotations_within_rejects_a_ball_past_pi():
         vs.rotations_within(4.0)
 
 
-@given(vs.spd_inertias(near=I_ROBOT))
-def test_spd_inertias_near_the_robot(M):
+@given(st.deferred(lambda: vs.spd_inertias(near=robot_inertia())))
+def test_spd_inertias_near_the_robot(I_ROBOT, M):
     np.testing.assert_array_equal(M, M.T)
     lam = np.linalg.eigvalsh(M)
     lam_ref = np.linalg.eigvalsh(I_ROBOT)
@@ -100,14 +100,14 @@ def test_flight_states(model):
     prop()
 
 
-@given(vs.reduced_cases(I_ROBOT))
+@given(st.deferred(lambda: vs.reduced_cases(robot_inertia())))
 def test_reduced_cases_are_valid_and_round_trip_json_exactly(case):
     assert case.initial_error_angle <= math.radians(120.0) + 1e-9
     back = ReducedCase.from_dict(json.loads(json.dumps(case.to_dict())))
     assert back.to_dict() == case.to_dict()
 
 
-def test_numpy_cases_are_seeded_bit_for_bit():
+def test_numpy_cases_are_seeded_bit_for_bit(I_ROBOT):
     a = [random_case(np.random.default_rng(7), I_ROBOT, 2.0, "constant").to_dict() for _ in range(2)]
     assert a[0] == a[1]
     b = random_case(np.random.default_rng(8), I_ROBOT, 2.0, "constant").to_dict()

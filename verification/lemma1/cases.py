@@ -3,6 +3,7 @@ for bit); ``verification/search/strategies.py`` draws the same parameters with h
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -82,9 +83,16 @@ def random_case(rng: np.random.Generator, G_B_I_ref: np.ndarray, max_angle: floa
 
 
 def robot_inertia(urdf=None) -> np.ndarray:
-    """^{G[B]}I of the robot at its home posture [kg m²] (``Kinematics.G_B_Ilock``, I_R_B = 1)."""
-    from controller.model import RobotModel
-    from verification.robot.description import urdf_path
+    """^{G[B]}I of the robot at its home posture [kg m²] (``Kinematics.G_B_Ilock``, I_R_B = 1);
+    computed once per URDF file (a fresh copy returned each call)."""
+    from verification.robot.urdf import urdf_path
 
-    model = RobotModel(urdf_path() if urdf is None else urdf)
+    return _robot_inertia(str(urdf_path() if urdf is None else urdf)).copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _robot_inertia(urdf: str) -> np.ndarray:
+    from controller.model import RobotModel
+
+    model = RobotModel(urdf)
     return model.evaluate(np.zeros(3), np.eye(3), model.home).G_B_Ilock
