@@ -23,7 +23,9 @@ parsing with errors that name the field, the value and what was expected (every 
                      "worst_cases": [{"property": str, "target": str, "value": number,
                                       "inputs": {name: JSON}, "reproduce": str,
                                       "trace": label | null}, ...]},
-     "fmu_validation": {fmu: {"path": str, "sha256": str | null, "problems": [str, ...]}, ...}}
+     "fmu_validation": {fmu: {"path": str, "sha256": str | null, "problems": [str, ...]}, ...},
+     "mutants": {...},                                 # jetcub mutants' kill matrix: reports/mutants.py
+     "margins": {...}}                                 # robustness margins: reports/margins_bundle.py
 
 Units: ``fig2.*.t`` [s], ``frequency_hz`` [Hz] (the chirp's instantaneous frequency f0 + k t),
 ``rot_error_norm`` [rad] (the norm of the roll/pitch/yaw error, paper Fig. 2); gains in the
@@ -42,6 +44,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from .atomic import atomic_write_text
+from .margins_bundle import Margins, margins_to_dict, parse_margins
+from .mutants import KillMatrix, mutants_to_dict, parse_mutants
 from .paper import STABLE_RANGES
 from .trace import Trace
 from .validation import SchemaError, _all_set, _Checker, _json_able, _read_json, _show  # noqa: F401
@@ -156,6 +160,8 @@ class ReportBundle:
     exploration: Exploration | None = None
     fmu_validation: tuple[FmuCheck, ...] | None = None
     base_dir: Path | None = None
+    mutants: KillMatrix | None = None
+    margins: Margins | None = None
 
     def trace(self, label: str) -> Trace:
         """The Trace of run ``label``, loaded from its .npz on first use (then kept); checked with
@@ -398,7 +404,8 @@ def _label_map(v: Any, c: _Checker, path: str) -> dict[str, Any]:
     return out
 
 
-BUNDLE_KEYS = {"schema", "verdicts", "traces", "mcap", "fig2", "stable_range", "exploration", "fmu_validation"}
+BUNDLE_KEYS = {"schema", "verdicts", "traces", "mcap", "fig2", "stable_range", "exploration", "fmu_validation",
+               "mutants", "margins"}
 
 
 def bundle_problems(d: Any, base_dir: str | Path | None = None, verdicts: Any = None) -> list[str]:
@@ -453,6 +460,8 @@ def bundle_from_dict(d: Any, base_dir: str | Path | None = None, verdicts: Any =
     sr = _parse_stable_range(d["stable_range"], c, "results.stable_range") if d.get("stable_range") is not None else None
     ex = _parse_exploration(d["exploration"], c, "results.exploration") if d.get("exploration") is not None else None
     fm = _parse_fmus(d["fmu_validation"], c, "results.fmu_validation") if d.get("fmu_validation") is not None else None
+    km = parse_mutants(d["mutants"], c, "results.mutants") if d.get("mutants") is not None else None
+    mg = parse_margins(d["margins"], c, "results.margins") if d.get("margins") is not None else None
     if ex is not None:
         for i, w in enumerate(ex.worst_cases):
             if w.trace is not None and w.trace not in traces:
@@ -460,7 +469,7 @@ def bundle_from_dict(d: Any, base_dir: str | Path | None = None, verdicts: Any =
                                   f"({', '.join(sorted(traces)) or 'none given'}), got {w.trace!r}")
     if c.problems or ver is None:
         raise SchemaError("results", c.problems or ["results.verdicts: could not be read"])
-    return ReportBundle(ver, traces, mcaps, fig2, sr, ex, fm, base)
+    return ReportBundle(ver, traces, mcaps, fig2, sr, ex, fm, base, km, mg)
 
 
 def load_bundle(path: str | Path) -> ReportBundle:
@@ -550,6 +559,10 @@ def bundle_to_dict(bundle: ReportBundle, verdicts_path: str = "verdicts.json") -
     if bundle.fmu_validation is not None:
         out["fmu_validation"] = {f.name: {"path": f.path, "sha256": f.sha256, "problems": list(f.problems)}
                                  for f in bundle.fmu_validation}
+    if bundle.mutants is not None:
+        out["mutants"] = mutants_to_dict(bundle.mutants)
+    if bundle.margins is not None:
+        out["margins"] = margins_to_dict(bundle.margins)
     return _plain(out)
 
 
@@ -574,7 +587,7 @@ def write_results(bundle: ReportBundle, out_dir: str | Path, results_name: str =
             except ValueError:
                 traces[label] = full.resolve()
     saved = ReportBundle(bundle.verdicts, traces, bundle.mcap, bundle.fig2, bundle.stable_range,
-                         bundle.exploration, bundle.fmu_validation, out_dir)
+                         bundle.exploration, bundle.fmu_validation, out_dir, bundle.mutants, bundle.margins)
     atomic_write_text(out_dir / verdicts_name, json.dumps(bundle.verdicts.to_dict(), indent=1, allow_nan=False) + "\n")
     path = atomic_write_text(out_dir / results_name,
                              json.dumps(bundle_to_dict(saved, verdicts_name), allow_nan=False) + "\n")

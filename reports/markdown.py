@@ -11,6 +11,14 @@ def _cell(x) -> str:
     return str(x).replace("|", "\\|").replace("\n", " ")
 
 
+def _flown_by(extra) -> str:
+    cf = extra.get("controller_fmu")
+    if isinstance(cf, dict):  # jetcub verify --controller-fmu
+        return (f"by the controller FMU under test {cf.get('file')} (GUID {cf.get('guid')}, sha256 "
+                f"{str(cf.get('sha256'))[:12]}…)")
+    return "through the controller FMU" if extra.get("tasks_via_fmu") else "by the direct call"
+
+
 def verdicts_table(verdicts: Verdicts | dict) -> str:
     """The Markdown table of ``verdicts`` (a :class:`~reports.verdicts.Verdicts` or its dict)."""
     v = validate_verdicts(verdicts)
@@ -23,6 +31,6 @@ def verdicts_table(verdicts: Verdicts | dict) -> str:
     p = v.provenance
     head = (f"`jetcub verify` {'--quick ' if p.extra.get('quick') else ''}at commit {p.git_commit[:12]}, seed "
             f"{p.seed}, {p.duration_s:.0f} s on {p.extra.get('workers', '?')} worker(s), tasks flown "
-            f"{'through the controller FMU' if p.extra.get('tasks_via_fmu') else 'by the direct call'}; exit code "
+            f"{_flown_by(p.extra)}; exit code "
             f"{v.exit_code}.")
     return head + "\n\n" + "\n".join(lines) + "\n"

@@ -27,7 +27,11 @@ class Trace:
     V, V1, V2, V3, Vdot (22), Vdot_closed (23); h_tilde_w, h_tilde_w_dot, skv (k,3, G[B]);
     eq15_residual [kg m²/s]; inertia_drift [kg m²]; Vm; bounds_active (a QP bound has a nonzero
     dual); with record_links: link_p (k,nb,3) [m], link_q (k,nb,4) quaternion (x,y,z,w) of every
-    DART body, names and parents in meta['link_names'], meta['link_parents'].
+    DART body, names and parents in meta['link_names'], meta['link_parents']. An imperfect loop
+    (meta['imperfections']: verification.loops.closed_loop.record_imperfect_row) adds T_cmd [N]
+    (commanded thrust; T is the actual one), T_lo, T_hi [N] (the actual thrust's bounds in force),
+    plant_thrust_rate_limits, plant_thrust_bound_clips (cumulative), u1_applied, u2_applied (after
+    the command delay), meas_t [s], meas_I_p_B, meas_I_R_B (the reading the controller used).
     meta: scenario configuration (scenario, controller kind, joint mode, duration, gains, limits,
     joint and jet names, trim)."""
 

@@ -7,13 +7,21 @@ value and what was expected — all problems at once: :class:`~reports.validatio
      "summary": {status: count}, "outputs_failed": [str, ...],              # optional
      "requirements": [{"id": str, "title": str, "source": str, "threshold": JSON, "measured": JSON,
                        "value": number | null, "status": "pass" | "fail" | "info" | "error" | "n/a",
-                       "reason": str (optional: why error / n/a), "evidence": [path, ...]}, ...],
+                       "reason": str (optional: why error / n/a), "evidence": [path, ...],
+                       "robustness": null | {"value": number | null, "unit": str, "t": number | null,
+                                             "spec": str, "task": str | null, "text": str}   # optional
+                      }, ...],
      "provenance": {"git_commit": str, "packages": {name: version} | [str, ...],
                     "fmu_sha256": {fmu: hex}, "seed": int | null, "started": str, "duration_s": number,
                     ... further keys (quick, workers, ...) kept as given}}
 
 ``passed`` is true exactly when no requirement is ``fail`` or ``error`` and no output failed; then
 ``exit_code`` is 0 (1: a requirement failed; 3: an error or a failed output).
+
+``robustness`` (requirements stated as STL specs; null or absent where none is): the worst spec
+of the requirement across the runs — ``value`` its robustness ρ in ``unit`` (null when ρ is ±inf,
+a Boolean verdict, or not measured; ``text`` says which), ``t`` [s] when it is attained, ``spec``
+its id, ``task`` the run. A passing verdict has ρ >= 0, a failing one ρ <= 0.
 """
 
 from __future__ import annotations
@@ -42,6 +50,7 @@ class Requirement:
     evidence: tuple[str, ...] = ()
     value: float | None = None
     reason: str = ""
+    robustness: Mapping[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -60,7 +69,7 @@ class Provenance:
 
 @dataclass(frozen=True)
 class Verdicts:
-    """``verdicts.json`` (issue 5 §5). :meth:`to_dict` gives back the JSON form."""
+    """``verdicts.json``. :meth:`to_dict` gives back the JSON form."""
 
     suite_version: str
     passed: bool
@@ -81,6 +90,8 @@ class Verdicts:
                  "value": r.value, "status": r.status, "evidence": list(r.evidence)}
             if r.reason:
                 d["reason"] = r.reason
+            if r.robustness is not None:
+                d["robustness"] = dict(r.robustness)
             reqs.append(d)
         return {
             "suite_version": self.suite_version, "passed": self.passed, "exit_code": self.exit_code,
@@ -124,7 +135,7 @@ def _parse_verdicts(d: Any, c: _Checker, path: str = "verdicts") -> Verdicts | N
             if r is None:
                 continue
             c.unknown_keys(r, {"id", "title", "source", "threshold", "measured", "value", "status", "reason",
-                               "evidence"}, rp)
+                               "evidence", "robustness"}, rp)
             rid = c.string(c.key(r, "id", rp), f"{rp}.id", nonempty=True)
             if rid is not None:
                 rp = f"{path}.requirements[{i}] ({rid})"
@@ -152,8 +163,9 @@ def _parse_verdicts(d: Any, c: _Checker, path: str = "verdicts") -> Verdicts | N
             reason = c.string(r.get("reason", ""), f"{rp}.reason") or ""
             if status in ("error", "n/a") and not reason:
                 c.problems.append(f"{rp}.reason: missing (required when status is {status!r})")
+            rob = _parse_robustness(r.get("robustness"), c, f"{rp}.robustness", status)
             if _all_set(rid, title, source, status):
-                reqs.append(Requirement(rid, title, source, thr, meas, status, evidence, value, reason))
+                reqs.append(Requirement(rid, title, source, thr, meas, status, evidence, value, reason, rob))
     prov = _parse_provenance(c.key(d, "provenance", path), c, f"{path}.provenance") if "provenance" in d else None
     if passed is not None and reqs_raw is not None and len(reqs) == len(reqs_raw or []):
         failed = [r.id for r in reqs if r.status in ("fail", "error")]
@@ -170,6 +182,27 @@ def _parse_verdicts(d: Any, c: _Checker, path: str = "verdicts") -> Verdicts | N
         c.bad(f"{path}.exit_code", d["exit_code"], f"{v.exit_code} (from the statuses and outputs_failed)")
         return None
     return v
+
+
+def _parse_robustness(d: Any, c: _Checker, path: str, status: str | None) -> dict | None:
+    """A requirement's ``robustness`` (module docstring): null, or the worst spec's ρ."""
+    if d is None:
+        return None
+    d = c.obj(d, path)
+    if d is None:
+        return None
+    c.unknown_keys(d, {"value", "unit", "t", "spec", "task", "text"}, path)
+    n = len(c.problems)
+    value = c.number(c.key(d, "value", path), f"{path}.value", allow_none=True)
+    c.string(c.key(d, "unit", path), f"{path}.unit")
+    c.number(c.key(d, "t", path), f"{path}.t", allow_none=True)
+    c.string(c.key(d, "spec", path), f"{path}.spec", nonempty=True)
+    c.string(c.key(d, "task", path), f"{path}.task", allow_none=True)
+    c.string(d.get("text", ""), f"{path}.text")
+    if value is not None and ((status == "pass" and value < 0) or (status == "fail" and value > 0)):
+        c.bad(f"{path}.value", value, f"{'>= 0' if status == 'pass' else '<= 0'} for a verdict with status {status!r} "
+              "(the worst spec's robustness has the sign of its verdict)")
+    return dict(d) if len(c.problems) == n else None
 
 
 def _parse_provenance(d: Any, c: _Checker, path: str) -> Provenance | None:

@@ -13,10 +13,27 @@ temporary file when the command has none); 130 interrupted (Ctrl-C).
       SCENARIO: hover, task1, task2, task3, chirp. ``--controller none`` (hover only) is the
       open-loop check: trim thrusts, joints held.
   jetcub verify [--quick] [--out DIR] [--jobs N] [--junit FILE] [--seed N]
+                [--executor local|dask] [--scheduler ADDRESS] [--job-timeout S] [--retries N]
+                [--spec FILE.toml ...]   a user's STL requirements as rows of their own (a bad file: exit 2)
+                [--controller-fmu FILE.fmu]   fly that controller FMU (docs/fmu-interface.md) instead of
+                               jetcub's; one that does not conform: exit 2 with every problem
+  jetcub monitor FILE.mcap [--spec FILE.toml ...] [--scenario NAME] [--out DIR]   STL requirements
+                               (default: the suite's) judged on a recorded MCAP (docs/mcap-schema.md)
+  jetcub robustness [--quick] [--out DIR] [--seed N] [executor options]   robustness margins per imperfection
+                               axis, random combinations, flame-outs (verification/pipeline/robustness.py)
+  jetcub robustness --replay 'AXIS=M,...' [--task T] [--controller C] [--duration S] [--out DIR]   one run again
+  jetcub verify ... --update-baseline   rewrite verification/baselines/quick.json (--quick) or full.json from
+                               this run (the reviewed figures BASELINE-* compares with; review and commit it)
+  jetcub mutants [--quick] [--only NAME,...] [--out DIR] [--list] [executor options]   the suite on every seeded
+                               fault: mutants.json, the kill matrix in report.html (exit 1: a mutant survived)
   jetcub report DIR [--markdown]   re-render DIR/report.html from saved results (no simulation), or
                                print the verdicts as a Markdown table
-  jetcub explore [--examples N] [--out DIR] [--seed N]
-  jetcub fmu build [--out DIR] | jetcub fmu check [--out DIR]
+  jetcub explore [--examples N] [--out DIR] [--seed N] [--shards K] [executor options] | explore replay FILE --line K
+  jetcub falsify [--cases N] [--spec FILE.toml --requirement ID] [executor options] | falsify replay FILE --line K
+      (verification/pipeline/searches.py; executor options as verify's)
+  jetcub fmu build [--out DIR] | jetcub fmu check [--out DIR] | jetcub fmu check --interface FILE.fmu
+      (--interface: a controller FMU against the contract and both validators; exit 1 if it does not
+      conform; its optional outputs and the requirements that will be n/a)
 """
 
 from __future__ import annotations
@@ -28,6 +45,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from verification.pipeline import searches
+from verification.pipeline.mutants import command as mutants_command
+from verification.pipeline.executor import (ExecutorError, OptionError, SchedulerLostError, add_executor_arguments,
+                                            executor_from_args)
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_ERROR, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 STATUS_EXIT = {"pass": EXIT_OK, "fail": EXIT_FAIL, "error": EXIT_ERROR}
@@ -183,7 +205,10 @@ def simulate_scenario(spec, scenario: str, controller: str, joint_mode: str, dur
         trace.meta["figures"] = result["figures"]
         annotate(trace).save(out / f"{scenario}.npz")
         result["trace"] = str(out / f"{scenario}.npz")
-        result["mcap"] = str(write_mcap(trace, out / f"{scenario}.mcap", urdf_path=urdf_path(spec)))
+        from verification.pipeline.verify import mcap_channels  # what jetcub monitor reads (docs/mcap-schema.md)
+
+        result["mcap"] = str(write_mcap(trace, out / f"{scenario}.mcap", urdf_path=urdf_path(spec),
+                                        extra=mcap_channels(trace, [])))
     return result
 
 
@@ -229,25 +254,52 @@ def build_parser() -> argparse.ArgumentParser:
     ver = sub.add_parser("verify", help="compute every requirement; write verdicts.json, report.html, MCAPs")
     ver.add_argument("--quick", action="store_true", help="short horizons and fewer experiments (CI)")
     ver.add_argument("--out", metavar="DIR", default="out/verify", help="output directory (default out/verify)")
-    ver.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores, at most 8)")
+    add_executor_arguments(ver, what="closed-loop runs, reduced-loop checks and searches")
     ver.add_argument("--junit", metavar="FILE", help="also write the requirements as JUnit XML")
     ver.add_argument("--seed", type=int, default=20261213, help="seed of every random draw (default 20261213)")
     ver.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+    ver.add_argument("--update-baseline", action="store_true", help="rewrite verification/baselines/quick.json "
+                     "(with --quick) or full.json from this run's figures, then compare (review and commit the file)")
+    ver.add_argument("--spec", action="append", metavar="FILE.toml", default=[],
+                     help="also judge the STL requirements of FILE.toml (repeatable; the format of "
+                     "verification/requirements/specs/example_user.toml)")
+    ver.add_argument("--controller-fmu", metavar="FILE.fmu", help="verify this controller FMU (the contract of "
+                     "docs/fmu-interface.md) in jetcub's controller's place")
+    mon = sub.add_parser("monitor", help="judge STL requirements on a recorded MCAP (docs/mcap-schema.md)")
+    mon.add_argument("mcap", metavar="FILE.mcap")
+    mon.add_argument("--spec", action="append", metavar="FILE.toml", default=[],
+                     help="spec file (repeatable; default: the suite's verification/requirements/specs/paper.toml)")
+    mon.add_argument("--scenario", choices=["hover", "task1", "task2", "task3", "chirp"],
+                     help="the recording's scenario (default: its metadata's)")
+    mon.add_argument("--out", metavar="DIR", help="output directory (default: <FILE>.monitor beside the MCAP)")
 
     rep = sub.add_parser("report", help="re-render DIR/report.html from DIR/results.json (no simulation)")
     rep.add_argument("dir", metavar="DIR")
     rep.add_argument("--markdown", action="store_true", help="print DIR/verdicts.json as a Markdown table instead")
 
-    exp = sub.add_parser("explore", help="property-based exploration of Lemma 1 and the rank conditions")
-    exp.add_argument("--examples", type=int, default=200, help="hypothesis examples (default 200)")
-    exp.add_argument("--out", metavar="DIR", default="out/explore")
-    exp.add_argument("--seed", type=int, default=0)
+    rob = sub.add_parser("robustness", help="robustness margins under imperfections and faults (or --replay one run)")
+    rob.add_argument("--quick", action="store_true", help="three axes, Task 1's first 5 s, short bisections")
+    rob.add_argument("--out", metavar="DIR", default="out/robustness", help="output directory (default out/robustness)")
+    add_executor_arguments(rob, what="imperfect closed-loop runs")
+    rob.add_argument("--seed", type=int, default=20261213, help="seed of every noise and draw (default 20261213)")
+    rob.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+    rob.add_argument("--replay", metavar="SPEC", help="fly one run again: 'AXIS=MAGNITUDE,...' (axes of "
+                     "verification/loops/imperfections.py; flameout=JET@T) and write DIR/replay.npz, .mcap, .json")
+    rob.add_argument("--task", choices=["task1", "task2", "task3"], default="task1", help="--replay: the task")
+    rob.add_argument("--controller", choices=["task-based", "momentum-based"], default="task-based",
+                     help="--replay: the controller")
+    rob.add_argument("--duration", type=float, default=None, help="--replay: simulated time [s] (default: the task's)")
+
+    searches.add_parsers(sub)  # explore, falsify
+    mutants_command.add_parser(sub)
 
     fmu = sub.add_parser("fmu", help="build or check the FMUs").add_subparsers(dest="action", required=True)
     fb = fmu.add_parser("build", help="write JetcubController.fmu and JetcubPlant.fmu")
     fb.add_argument("--out", metavar="DIR", default="fmus/build")
     fc = fmu.add_parser("check", help="fmpy validate_fmu and fmutool -check on both FMUs")
     fc.add_argument("--out", metavar="DIR", default="fmus/build")
+    fc.add_argument("--interface", metavar="FILE.fmu", help="check a controller FMU against the controller-FMU "
+                    "contract (docs/fmu-interface.md) and both validators")
     return p
 
 
@@ -273,9 +325,15 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return _run(args)
-    except UsageError as exc:
+    except (UsageError, OptionError) as exc:
         print(f"jetcub: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except SchedulerLostError as exc:
+        print(f"jetcub: {exc}\njetcub: re-run the same command to resume (finished jobs are stored)", file=sys.stderr)
+        return EXIT_ERROR
+    except ExecutorError as exc:  # e.g. a worker's environment differs, no worker left
+        print(f"jetcub: error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
     except KeyboardInterrupt:
         print("jetcub: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -292,6 +350,54 @@ def main(argv: list[str] | None = None) -> int:
             where = ""
         print(f"jetcub: internal error: {type(exc).__name__}: {exc}{where}", file=sys.stderr)
         return EXIT_ERROR
+
+
+def _user_specs(files) -> None:
+    """Check the --spec files before anything runs: a bad one is a usage error (exit 2) naming the
+    file, the line, the requirement and what was expected."""
+    from verification.requirements.stl import SpecError
+    from verification.requirements.stl_verdicts import read_spec_files
+
+    try:
+        read_spec_files(files)
+    except SpecError as exc:
+        raise UsageError(f"--spec {exc}") from None
+
+
+def _verify_foreign(args) -> int:
+    """``jetcub verify --controller-fmu FILE``: a non-conforming FMU is a usage error (exit 2)."""
+    from verification.pipeline.foreign import NonConformingFmu, check_conforms, hover_summary, run_verify_foreign
+    from verification.pipeline.verify import print_summary
+
+    try:
+        check_conforms(args.controller_fmu)
+    except NonConformingFmu as exc:
+        raise UsageError(f"--controller-fmu {exc}") from None
+    with executor_from_args(args, out_dir=args.out, progress=not args.no_progress) as ex:
+        doc = run_verify_foreign(args.controller_fmu, args.out, quick=args.quick, jobs=ex.workers, seed=args.seed,
+                                 progress=not args.no_progress, junit=args.junit, executor=ex, specs=args.spec)
+    print_summary(doc)
+    line = hover_summary(args.out)
+    if line:
+        print(f"  {line}")
+    print(f"wrote {Path(args.out) / 'verdicts.json'}, {Path(args.out) / 'report.html'}")
+    return doc["exit_code"]
+
+
+def _monitor(args) -> int:
+    from reports.validation import SchemaError
+    from verification.pipeline.monitor import default_out, print_monitor, run_monitor
+    from verification.requirements.stl import SpecError
+
+    out = Path(args.out) if args.out else default_out(args.mcap)
+    try:
+        doc = run_monitor(args.mcap, args.spec, out, scenario=args.scenario)
+    except SpecError as exc:
+        raise UsageError(f"--spec {exc}") from None
+    except (SchemaError, FileNotFoundError) as exc:
+        raise UsageError(f"{args.mcap}: {exc}") from None
+    print_monitor(doc, out)
+    return doc["exit_code"]
 
 
 def _run(args) -> int:
@@ -324,15 +430,37 @@ def _run(args) -> int:
             print(f"wrote {out / (args.scenario + '.json')}")
         return STATUS_EXIT[result.get("status", "pass" if result["passed"] else "fail")]
     if args.command == "verify":
-        from verification.pipeline.campaign import default_workers
         from verification.pipeline.verify import print_summary, run_verify
 
         _positive_int("--jobs", args.jobs)
-        doc = run_verify(args.out, quick=args.quick, jobs=args.jobs or default_workers(), seed=args.seed,
-                         progress=not args.no_progress, junit=args.junit)
+        _user_specs(args.spec)
+        if args.controller_fmu:
+            return _verify_foreign(args)
+        if args.update_baseline and args.seed != build_parser().parse_args(["verify"]).seed:
+            raise UsageError(f"--update-baseline with --seed {args.seed}: the baseline is the run of the default "
+                             "seed; drop --seed")
+        with executor_from_args(args, out_dir=args.out, progress=not args.no_progress) as ex:
+            doc = run_verify(args.out, quick=args.quick, jobs=ex.workers, seed=args.seed,
+                             progress=not args.no_progress, junit=args.junit, executor=ex, specs=args.spec,
+                             update_baseline=args.update_baseline)
         print_summary(doc)
         print(f"wrote {Path(args.out) / 'verdicts.json'}, {Path(args.out) / 'report.html'}")
         return doc["exit_code"]
+    if args.command == "monitor":
+        return _monitor(args)
+    if args.command == "robustness":
+        from verification.loops.imperfections import parse_spec
+        from verification.pipeline.robustness import cli_robustness
+
+        if args.replay is not None:
+            try:
+                parse_spec(args.replay)
+            except ValueError as exc:
+                raise UsageError(f"--replay: {exc}") from None
+        if args.duration is not None and (not np.isfinite(args.duration) or args.duration <= 0):
+            raise UsageError(f"--duration = {args.duration!r}; expected a positive number of seconds")
+        _positive_int("--jobs", args.jobs)
+        return cli_robustness(args)
     if args.command == "report":
         from reports.render import render_from_dir
 
@@ -351,22 +479,22 @@ def _run(args) -> int:
         path = render_from_dir(d)
         print(f"wrote {path}")
         return EXIT_OK
-    if args.command == "explore":
-        from verification.search.explore import run_explore
-
-        _positive_int("--examples", args.examples)
-        summary = run_explore(args.examples, Path(args.out), seed=args.seed)
-        for name, p in summary["properties"].items():
-            print(f"  {p['status'].upper():<5} {name:<12} {p['n_tried']} examples"
-                  + (f"  {p['error']}" if p.get("error") else ""))
-        print(f"wrote {Path(args.out) / 'summary.json'}, {summary['cases']}")
-        return STATUS_EXIT[summary["status"]]
+    if args.command == "mutants":
+        return mutants_command.run(args)
+    if args.command in ("explore", "falsify"):
+        return searches.run(args)
     if args.command == "fmu":
         from verification.requirements import fmu_checks as fmu_check
         if args.action == "build":
             for path in fmu_check.build(Path(args.out)):
                 print(f"wrote {path}")
             return EXIT_OK
+        if args.interface:
+            from verification.pipeline.foreign import interface_report, print_interface
+
+            rep = interface_report(args.interface)
+            print_interface(rep)
+            return EXIT_OK if rep["conforms"] else EXIT_FAIL
         problems = fmu_check.check(Path(args.out))
         for name, probs in problems.items():
             print(f"{name}: {'no problems' if not probs else str(len(probs)) + ' problem(s)'}")

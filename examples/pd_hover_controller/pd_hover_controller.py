@@ -9,13 +9,14 @@ The law, once per control period h (parameter ``period`` = DefaultExperiment ste
    locked inertia I_w about the CoM (inertial axes) and the jets' points p_k and thrust
    directions l_k (the URDF's ``<jetcub>`` extension names the jets, their links, axes and
    limits, and the home posture).
-2. CoM PD: a = K_P (p_d - p_G) + K_D (v_d - v_G) with K_P = diag(K_P_xy, K_P_xy, K_P_lin),
-   K_D = diag(K_D_xy, K_D_xy, K_D_lin); f_d = m (g e3 + a) [N].
+2. CoM PD with the reference's acceleration fed forward: a = a_d + K_P (p_d - p_G) + K_D (v_d - v_G)
+   with K_P = diag(K_P_xy, K_P_xy, K_P_lin), K_D = diag(K_D_xy, K_D_xy, K_D_lin); f_d = m (g e3 + a) [N].
 3. Attitude PD: the desired attitude R_d (the reference's) is tilted by the rotation taking e3
    to f_d / |f_d| (at most tilt_max), so that the horizontal part of f_d is obtained by tilting
    the robot (at the home posture the jets are nearly parallel: 4 thrusts control the vertical
    force and the three torques, not the horizontal force); with e_R = vee(R_t^T R - R^T R_t)/2
-   the torque is tau_d = I_w (-K_P_att R e_R - K_D_att (omega - omega_d)) [N m] about the CoM.
+   the torque is tau_d = I_w (alpha_d - K_P_att R e_R - K_D_att (omega - omega_d)) [N m] about the
+   CoM, with omega_d = R_d ^d omega_d and alpha_d = R_d ^d omega_d_dot (inertial axes).
    The horizontal loop (through the tilt) is kept slower than the attitude loop, which the
    thrust-rate bound (100 N/s) keeps slow: with the defaults it recovers from 10 degrees of roll.
 4. Least-squares thrust allocation (no QP): T_alloc = argmin |W (A T - [f_d; tau_d])|, A (6 x m)
@@ -25,17 +26,23 @@ The law, once per control period h (parameter ``period`` = DefaultExperiment ste
    the end of the period unless clipped); u2 = clip(K_P_joint (s_r - s) - K_D_joint ds, +-u2_max)
    [rad/s], a joint PD towards the postural reference s_r (default: the URDF's home posture).
 
-Reference: only ``reference = "hover"``: the CoM at ref_I_p_G0 at rest and the attitude of
-ref_rpy0 (jetcub's scenario angles: I_R_d = Rz(pi) Rz(yaw) Ry(pitch) Rx(roll); the default
-(ref_default_rpy0 = true) is rpy0 = 0). Any other value is rejected.
+Reference: the reference inputs of jetcub's contract, set by the master before every step (the
+scenario reference at t_k): I_p_G_d, I_v_G_d, I_a_G_d, I_j_G_d (CoM position [m], velocity [m/s],
+acceleration [m/s2], jerk [m/s3], inertial frame I), I_q_d (desired base orientation I_R_d as a
+quaternion x, y, z, w, normalised here), d_omega_d, d_omega_d_dot, d_omega_d_ddot (desired angular
+velocity [rad/s] and its derivatives, desired body frame d). The jerk and d_omega_d_ddot are read
+and not used. Their start values are a hover at (0, 0, 5) m, level (jetcub's scenario attitude
+0: I_R_d = Rz(pi)), so the FMU hovers without a master that sets them. Having the reference as
+inputs, it flies any scenario the master gives it; it has no built-in reference and no parameter
+``reference``.
 
 Timing: fmi2DoStep(t_k, h) requires h = period and t_k = start time + k period (1e-9 s); it
 reads the inputs set before the call (the plant at t_k) and sets the outputs to the command for
 [t_k, t_k + h). A rejected call or parameter is logged with status fmi2Error; the call returns
 fmi2Discard (pythonfmu's status for a failed step) and so does every later fmi2DoStep.
 
-Outputs besides u1, u2: the reference of the step (ref_*), the CoM error I_p_G_error_*, and its
-own diagnostics T_alloc_<jet> and alloc_residual. No QP, no Lemma 1 quantities.
+Outputs besides u1, u2: the CoM error I_p_G_error_* of its own model, and its own diagnostics
+T_alloc_<jet> and alloc_residual. No QP, no Lemma 1 quantities.
 """
 
 from __future__ import annotations
@@ -50,13 +57,11 @@ from xml.etree.ElementTree import Element, SubElement
 import numpy as np
 import pinocchio as pin
 from pythonfmu import (
-    Boolean,
     DefaultExperiment,
     Fmi2Causality,
     Fmi2Slave,
     Fmi2Variability,
     Real,
-    String,
 )
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
@@ -65,13 +70,14 @@ URDF_NAME = "robot.urdf"
 CONFIG_NAME = "pd_hover_config.json"
 #: time tolerance on communication points and step sizes [s]
 TIME_TOL = 1e-9
-REFERENCES = ("hover",)
-XYZ, QUAT, RPY = ("x", "y", "z"), ("x", "y", "z", "w"), ("roll", "pitch", "yaw")
-MAT3 = tuple(f"{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3))
+XYZ, QUAT = ("x", "y", "z"), ("x", "y", "z", "w")
 #: SI base-unit exponents of every unit used (FMI 2.0 UnitDefinitions)
 UNITS = {"m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1},
          "N": {"kg": 1, "m": 1, "s": -2}, "N/s": {"kg": 1, "m": 1, "s": -3}, "s": {"s": 1}, "1/s": {"s": -1},
-         "1/s2": {"s": -2}, "1/m": {"m": -1}, "1": {}}
+         "1/s2": {"s": -2}, "1/m": {"m": -1}, "1": {}, "m/s2": {"m": 1, "s": -2}, "m/s3": {"m": 1, "s": -3},
+         "rad/s2": {"rad": 1, "s": -2}, "rad/s3": {"rad": 1, "s": -3}}
+#: the hover the reference inputs start at: CoM at (0, 0, 5) m, I_R_d = Rz(pi) (quaternion x, y, z, w)
+HOVER_P, HOVER_Q = (0.0, 0.0, 5.0), (0.0, 0.0, 1.0, 0.0)
 #: default gains (tuned against jetcub's DART plant: hover from the trimmed start, 5 cm CoM offsets, 10
 #: degrees of roll, pitch or yaw; a faster attitude loop (K_P_att 25) tumbles at 5 degrees of roll)
 DEFAULTS = {"K_P_lin": 4.0, "K_D_lin": 4.0, "K_P_xy": 1.0, "K_D_xy": 2.0, "K_P_att": 9.0, "K_D_att": 6.0,
@@ -97,15 +103,6 @@ def quat_to_R(q: np.ndarray) -> np.ndarray:
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
-def rpy_to_R(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), \
-        math.sin(yaw)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
 
 
 def axis_angle(phi: np.ndarray) -> np.ndarray:
@@ -167,7 +164,7 @@ class HoverLaw:
         # CoM PD -> desired force
         Kp = np.array([g["K_P_xy"], g["K_P_xy"], g["K_P_lin"]])
         Kd = np.array([g["K_D_xy"], g["K_D_xy"], g["K_D_lin"]])
-        a = Kp * (ref["p_G"] - p_G) + Kd * (ref["v_G"] - v_G)
+        a = ref["a_G"] + Kp * (ref["p_G"] - p_G) + Kd * (ref["v_G"] - v_G)
         f_d = self.mass * (GRAVITY * np.array([0.0, 0.0, 1.0]) + a)
         # tilt the desired attitude so that the thrust points along f_d
         n = f_d / np.linalg.norm(f_d)
@@ -178,8 +175,8 @@ class HoverLaw:
         # attitude PD -> desired torque about the CoM (inertial axes)
         E = R_t.T @ R - R.T @ R_t
         e_R = 0.5 * np.array([E[2, 1], E[0, 2], E[1, 0]])
-        w_d = ref["R_d"] @ ref["omega_d"]
-        tau_d = I_w @ (-g["K_P_att"] * (R @ e_R) - g["K_D_att"] * (meas["w_B"] - w_d))
+        w_d, alpha_d = ref["R_d"] @ ref["omega_d"], ref["R_d"] @ ref["omega_d_dot"]
+        tau_d = I_w @ (alpha_d - g["K_P_att"] * (R @ e_R) - g["K_D_att"] * (meas["w_B"] - w_d))
         # least-squares allocation
         wrench = np.concatenate([f_d, tau_d])
         W = np.array([g["W_force_xy"], g["W_force_xy"], 1.0, g["W_torque"], g["W_torque"], g["W_torque"]])
@@ -216,12 +213,6 @@ class PdHoverController(Fmi2Slave):
         CONT, DISC = Fmi2Variability.continuous, Fmi2Variability.discrete
         decl = self._declare
         # parameters
-        decl("reference", (), String, P, FIX, None, "reference: " + ", ".join(REFERENCES), "hover")
-        decl("ref_I_p_G0", XYZ, Real, P, FIX, "m", "reference CoM position, {l} component [m], inertial frame I",
-             (0.0, 0.0, 5.0))
-        decl("ref_default_rpy0", (), Boolean, P, FIX, None, "true: attitude rpy0 = 0; false: ref_rpy0_*", True)
-        decl("ref_rpy0", RPY, Real, P, FIX, "rad", "reference attitude, {l} [rad], jetcub's scenario ZYX angles "
-             "(I_R_d = Rz(pi) Rz(yaw) Ry(pitch) Rx(roll))", 0.0)
         decl("period", (), Real, P, FIX, "s", "control period [s] = the only communication step size accepted",
              period)
         for name, unit, what in (("K_P_lin", "1/s2", "vertical CoM position gain"),
@@ -247,21 +238,25 @@ class PdHoverController(Fmi2Slave):
         decl("s", J, Real, IN, CONT, "rad", "position of joint {l} [rad]", [self.law.home[j] for j in J])
         decl("ds", J, Real, IN, CONT, "rad/s", "velocity of joint {l} [rad/s]", 0.0)
         decl("T", K, Real, IN, CONT, "N", "thrust of jet {l} [N]", 0.0)
+        # the reference inputs (jetcub's contract; start: a level hover at (0, 0, 5) m)
+        for name, labels, unit, what, start in (
+                ("I_p_G_d", XYZ, "m", "desired CoM position", HOVER_P),
+                ("I_v_G_d", XYZ, "m/s", "desired CoM velocity", 0.0),
+                ("I_a_G_d", XYZ, "m/s2", "desired CoM acceleration", 0.0),
+                ("I_j_G_d", XYZ, "m/s3", "desired CoM jerk (not used)", 0.0)):
+            decl(name, labels, Real, IN, CONT, unit, f"{what}, {{l}} component [{unit}], inertial frame I", start)
+        decl("I_q_d", QUAT, Real, IN, CONT, "1", "desired base orientation I_R_d as a quaternion, {l} component "
+             "(x, y, z, w) [1], normalised here", HOVER_Q)
+        for name, unit, what in (("d_omega_d", "rad/s", "desired angular velocity"),
+                                 ("d_omega_d_dot", "rad/s2", "its time derivative"),
+                                 ("d_omega_d_ddot", "rad/s3", "its second time derivative (not used)")):
+            decl(name, XYZ, Real, IN, CONT, unit, f"{what}, {{l}} component [{unit}], desired body frame d", 0.0)
         # outputs
         out = {"causality": OUT, "variability": DISC}
         decl("u1", K, Real, **out, unit="N/s", description="thrust-rate command of jet {l} [N/s]", start=0.0)
         decl("u2", J, Real, **out, unit="rad/s", description="velocity command of joint {l} [rad/s]", start=0.0)
         decl("I_p_G_error", XYZ, Real, **out, unit="m", description="CoM error p_G - p_d, {l} component [m], "
              "inertial frame I (pinocchio's CoM)", start=0.0)
-        decl("ref_I_p_G", XYZ, Real, **out, unit="m", description="reference CoM position, {l} component [m], "
-             "inertial frame I", start=(0.0, 0.0, 5.0))
-        decl("ref_I_v_G", XYZ, Real, **out, unit="m/s", description="reference CoM velocity, {l} component [m/s], "
-             "inertial frame I", start=0.0)
-        decl("ref_I_R_d", MAT3, Real, **out, unit="1", description="desired base rotation I_R_d element {l} "
-             "(row, column) [1]", start=self._R_d(np.zeros(3)).ravel())
-        decl("ref_d_omega_d", XYZ, Real, **out, unit="rad/s", description="desired angular velocity, {l} component "
-             "[rad/s], desired body frame d", start=0.0)
-        decl("ref_rpy", RPY, Real, **out, unit="rad", description="desired scenario attitude, {l} [rad]", start=0.0)
         decl("T_alloc", K, Real, **out, unit="N", description="allocated thrust of jet {l} [N] (least squares, "
              "clipped to its limits)", start=0.0)
         decl("alloc_residual", (), Real, **out, unit=None, description="|W (A T_alloc - wrench_d)| of the "
@@ -325,26 +320,17 @@ class PdHoverController(Fmi2Slave):
     def error(self, message: str) -> None:
         self.log(message.replace("%", "%%"), Fmi2Status.error, "logStatusError")
 
-    @staticmethod
-    def _R_d(rpy) -> np.ndarray:
-        return rpy_to_R(float(rpy[0]), float(rpy[1]), float(rpy[2]) + math.pi)
-
     def _reference(self) -> dict:
+        """The reference inputs of this step (I_R_d from the quaternion I_q_d)."""
         x = self.values
-        rpy = np.zeros(3) if x["ref_default_rpy0"] else np.asarray(x["ref_rpy0"], dtype=float)
-        return {"p_G": x["ref_I_p_G0"].copy(), "v_G": np.zeros(3), "R_d": self._R_d(rpy), "omega_d": np.zeros(3),
-                "rpy": rpy}
-
-    def _write_reference(self, ref: dict) -> None:
-        x = self.values
-        x["ref_I_p_G"][:], x["ref_I_v_G"][:], x["ref_I_R_d"][:] = ref["p_G"], ref["v_G"], ref["R_d"].ravel()
-        x["ref_d_omega_d"][:], x["ref_rpy"][:] = ref["omega_d"], ref["rpy"]
+        q = x["I_q_d"]
+        if not np.linalg.norm(q) > 1e-6:
+            raise ValueError(f"input I_q_d = {q.tolist()}; expected a unit quaternion (x, y, z, w)")
+        return {"p_G": x["I_p_G_d"], "v_G": x["I_v_G_d"], "a_G": x["I_a_G_d"], "R_d": quat_to_R(q),
+                "omega_d": x["d_omega_d"], "omega_d_dot": x["d_omega_d_dot"]}
 
     def _check_parameters(self) -> None:
         x = self.values
-        if x["reference"] not in REFERENCES:
-            raise ValueError(f"parameter 'reference' = {x['reference']!r}; this controller flies only "
-                             f"{', '.join(REFERENCES)}")
         if not (x["period"] > 0 and math.isfinite(x["period"])):
             raise ValueError(f"parameter 'period' = {x['period']!r}; expected a positive time [s]")
         for name in DEFAULTS:
@@ -358,7 +344,6 @@ class PdHoverController(Fmi2Slave):
     def exit_initialization_mode(self):
         try:
             self._check_parameters()
-            self._write_reference(self._reference())
             self.n, self.failure, self.ready = 0, None, True
         except Exception as exc:  # noqa: BLE001 - an exception must not reach pythonfmu's C++ wrapper
             self.failure = f"fmi2ExitInitializationMode: {exc}"
@@ -381,7 +366,8 @@ class PdHoverController(Fmi2Slave):
                 raise ValueError(f"input I_q_B = {q.tolist()}; expected a unit quaternion (x, y, z, w)")
             meas = {"p_B": x["I_p_B"], "R": quat_to_R(q), "v_B": x["I_v_B"], "w_B": x["I_omega_B"], "s": x["s"],
                     "ds": x["ds"], "T": x["T"]}
-            for key in ("I_p_B", "I_q_B", "I_v_B", "I_omega_B", "s", "ds", "T"):
+            for key in ("I_p_B", "I_q_B", "I_v_B", "I_omega_B", "s", "ds", "T", "I_p_G_d", "I_v_G_d", "I_a_G_d",
+                        "I_j_G_d", "I_q_d", "d_omega_d", "d_omega_d_dot", "d_omega_d_ddot"):
                 bad = np.flatnonzero(~np.isfinite(x[key]))
                 if bad.size:
                     raise ValueError(f"input {key} element {int(bad[0])} = {float(x[key][bad[0]])!r}; expected "
@@ -392,7 +378,6 @@ class PdHoverController(Fmi2Slave):
             x["u1"][:], x["u2"][:] = u1, u2
             x["T_alloc"][:], x["alloc_residual"] = d["T_alloc"], d["alloc_residual"]
             x["I_p_G_error"][:] = d["com_error"]
-            self._write_reference(ref)
             self.n += 1
             return True
         except Exception as exc:  # noqa: BLE001

@@ -1,4 +1,4 @@
-"""The self-contained HTML compliance report (issue 6 §1): :func:`render_report`.
+"""The self-contained HTML compliance report: :func:`render_report`.
 
 One file, ``out_dir/report.html``, viewable with no network: CSS inline, plotly.js inlined once
 in the head, every interactive figure a plotly div, the gain maps static SVG. Order: overall

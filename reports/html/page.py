@@ -9,6 +9,8 @@ from ..atomic import atomic_write_text
 from ..bundle import ReportBundle, bundle_from_dict
 from .common import MAX_POINTS, _anchor, _esc, _order
 from .figures import _fig2_section, _Figures, _run_section
+from .margins import _margins_section
+from .mutants import _mutants_section
 from .stable_svg import _stable_section
 from .tables import (
     _evidence_index,
@@ -81,6 +83,10 @@ def build_report_html(bundle: ReportBundle, out_dir: Path, max_points: int = MAX
         sections.append(("explore", "Property-based exploration", _exploration_section(bundle.exploration, bundle)))
     if bundle.fmu_validation is not None:
         sections.append(("fmu", "FMU validation", _fmu_section(bundle.fmu_validation)))
+    if bundle.mutants is not None:
+        sections.append(("mutants", "Mutants: the suite's own power (kill matrix)", _mutants_section(bundle.mutants)))
+    if bundle.margins is not None:
+        sections.append(("margins", "Robustness margins under imperfections", _margins_section(bundle.margins, F)))
     sections.append(("provenance", "Provenance", _provenance_section(bundle)))
     nav = "<nav>" + "".join(f'<a href="#{sid}">{_esc(title)}</a>' for sid, title, _ in sections) + "</nav>"
     body = "".join(f'<section id="{sid}"><h2>{_esc(title)}</h2>{content}</section>' for sid, title, content in sections)

@@ -50,6 +50,20 @@ def _evidence_index(bundle: ReportBundle) -> dict[str, str]:
     return idx
 
 
+def _robustness_cell(rob) -> str:
+    """The STL robustness of a verdict's worst spec: ρ with its unit, when (t) and where (run,
+    spec); — where no spec states the requirement."""
+    if not rob:
+        return "—"
+    value = rob.get("value")
+    unit = rob.get("unit", "") if rob.get("unit") != "1" else ""
+    rho = f"{value:+.4g} {unit}".rstrip() if value is not None else rob.get("text") or "not measured"
+    when = f" at t = {rob['t']:.2f} s" if rob.get("t") is not None else ""
+    where = ", ".join(x for x in (rob.get("task"), rob.get("spec")) if x)
+    return (f'<span class="rho" title="{_esc(rob.get("text", ""))}">ρ = {_esc(rho)}{_esc(when)}</span>'
+            + (f'<div class="reason">{_esc(where)}</div>' if where else ""))
+
+
 def _requirements_table(bundle: ReportBundle, out_dir: Path) -> str:
     idx = _evidence_index(bundle)
     rows = []
@@ -65,10 +79,12 @@ def _requirements_table(bundle: ReportBundle, out_dir: Path) -> str:
         why = f'<div class="reason">{_esc(r.reason)}</div>' if r.reason and r.reason not in str(r.measured) else ""
         rows.append(f'<tr id="{_anchor("req", r.id)}" class="{_status_class(r.status)}"><td class="rid">{_esc(r.id)}</td>'
                     f"<td>{_esc(r.title)}</td><td>{_esc(r.source)}</td><td>{fmt_value(r.threshold)}</td>"
-                    f"<td>{fmt_value(r.measured)}{why}</td><td>{_status_badge(r.status)}</td>"
+                    f"<td>{fmt_value(r.measured)}{why}</td><td>{_robustness_cell(r.robustness)}</td>"
+                    f"<td>{_status_badge(r.status)}</td>"
                     f'<td class="ev">{" ".join(links) or "—"}</td></tr>')
     return ('<table class="req"><thead><tr><th>ID</th><th>Statement</th><th>Paper source</th><th>Threshold</th>'
-            "<th>Measured</th><th>Verdict</th><th>Evidence</th></tr></thead><tbody>" + "".join(rows)
+            "<th>Measured</th><th>Robustness (STL)</th><th>Verdict</th><th>Evidence</th></tr></thead><tbody>"
+            + "".join(rows)
             + "</tbody></table>")
 
 
@@ -110,6 +126,10 @@ def _provenance_section(bundle: ReportBundle) -> str:
     p = bundle.verdicts.provenance
     rows = [("suite version", bundle.verdicts.suite_version), ("git commit", p.git_commit), ("started", p.started),
             ("run duration [s]", _fmt_num(p.duration_s)), ("seed", "—" if p.seed is None else str(p.seed))]
+    cf = p.extra.get("controller_fmu")  # jetcub verify --controller-fmu: the controller FMU under test
+    if isinstance(cf, Mapping):
+        rows += [(f"controller FMU {k}", str(cf.get(k))) for k in ("file", "modelName", "guid", "generationTool",
+                                                                   "sha256") if cf.get(k) is not None]
     t = "".join(f"<tr><th>{_esc(k)}</th><td><code>{_esc(v)}</code></td></tr>" for k, v in rows)
     pk = p.packages.items() if isinstance(p.packages, Mapping) else [(x, "") for x in p.packages]
     pkg = "".join(f"<tr><td>{_esc(k)}</td><td><code>{_esc(v)}</code></td></tr>" for k, v in pk)

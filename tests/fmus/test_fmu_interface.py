@@ -122,7 +122,7 @@ def test_shipped_controller_conforms(shipped_fmu, names):
     assert fi.not_applicable(shipped_fmu, foreign=False) == {}
 
 
-def test_example_conforms_and_is_valid(example_fmu, names):
+def test_example_conforms_and_is_valid(example_fmu, shipped_fmu, names):
     from verification.requirements.fmu_checks import check_fmu
 
     assert fi.check_interface(example_fmu, *names) == []
@@ -130,11 +130,15 @@ def test_example_conforms_and_is_valid(example_fmu, names):
     available = fi.available_optional(example_fmu)
     for group in ("lemma1", "qp", "rank", "inertia", "momentum"):
         assert not any(available[row] for row in fi.GROUPS[group]), group
-    assert all(available[row] for row in fi.GROUPS["reference"] + fi.GROUPS["tracking"])
+    # the reference comes in as inputs (it has no built-in one and reports none); its own CoM error
+    assert not any(available[row] for row in fi.GROUPS["reference"]) and all(available[r] for r in fi.GROUPS["tracking"])
+    assert fi.has_reference_inputs(example_fmu) and not fi.has_reference_inputs(shipped_fmu)
     na = fi.not_applicable(example_fmu)
     assert "qp_u1_<jet>" in na["INPUT-BOUNDS"] and "V_plus" in na["L1-CLOSED-LOOP"]
     assert "sv_A_B_{1,2,3,4,5,6}" in na["RANK-A-BBAR"] and "FMU-EQUIVALENT" in na
-    for rid in ("FMU-VALID", "TASK1-COM", "TASK-ATTITUDE", "THRUST-LIMITS", "PLANT-ORACLE"):
+    assert na["STABLE-RANGE"] == "the FMU has no parameters c0, c1"
+    for rid in ("FMU-VALID", "TASK1-COM", "TASK2-COM", "TASK-ATTITUDE", "THRUST-LIMITS", "FIG2-COMPARISON",
+                "PLANT-ORACLE", "REFERENCES"):
         assert rid not in na, (rid, na.get(rid))
 
 
@@ -185,6 +189,22 @@ def _to_integer(name: str):
     return edit
 
 
+#: the contract's reference input blocks: (prefix, labels)
+_REFERENCE_BLOCKS = [(spec.prefix, spec.resolved_labels()) for spec in fi.REFERENCE_INPUTS]
+
+
+def _drop(*prefixes):
+    """The reference input blocks ``prefixes`` renamed out of the contract (``unused_<name>``: an input
+    the suite does not know, which the contract allows), as if the FMU did not declare them."""
+    def edit(root):
+        for prefix, labels in _REFERENCE_BLOCKS:
+            if prefix in prefixes:
+                for label in labels:
+                    el = scalar(root, f"{prefix}_{label}")
+                    el.set("name", f"unused_{prefix}_{label}")
+    return edit
+
+
 def _once_per_process(root):
     root.find("CoSimulation").set("canBeInstantiatedOnlyOncePerProcess", "true")
 
@@ -207,7 +227,7 @@ VARIANTS = {
     "unit with a factor": (_redefine_unit("rad/s", factor="0.017453292519943295"),
                            ["required inputs I_omega_B_x, I_omega_B_y, I_omega_B_z have unit 'rad/s' = 0.0174533·rad.s-1",
                             "required inputs ds_torso_pitch", "required outputs u2_torso_pitch",
-                            "optional outputs ref_d_omega_d_x, ref_d_omega_d_y, ref_d_omega_d_z have unit 'rad/s'"]),
+                            "reference inputs d_omega_d_x, d_omega_d_y, d_omega_d_z have unit 'rad/s'"]),
     "undefined unit": (_set_unit("T_left_foot", "lbf"),
                        [("modelDescription.xml does not validate: Failed to validate modelDescription.xml: - The unit "
                          "\"lbf\" of variable \"T_left_foot\""),
@@ -220,10 +240,24 @@ VARIANTS = {
     "no step size": (_no_step, [("no communication step size declared: expected DefaultExperiment stepSize=\"0.01\" "
                                  "and/or a Real parameter 'period'")]),
     "once per process": (_once_per_process, ["CoSimulation canBeInstantiatedOnlyOncePerProcess = true"]),
-    "partial optional group": (rename("ref_I_p_G_z", "ref_I_p_G_up"),
-                               [("missing optional output ref_I_p_G_z (ref_I_p_G_{x,y,z}, Real [m]: reference CoM "
-                                 "position, inertial frame I); ref_I_p_G_x, ref_I_p_G_y present: an optional group is "
-                                 "all or nothing")]),
+    "partial optional group": (rename("I_p_G_error_z", "I_p_G_error_up"),
+                               [("missing optional output I_p_G_error_z (I_p_G_error_{x,y,z}, Real [m]: CoM error "
+                                 "I_p_G - I_p_G^d of the controller's own model, inertial frame I); I_p_G_error_x, "
+                                 "I_p_G_error_y present: an optional group is all or nothing")]),
+    "partial reference input": (rename("I_j_G_d_y", "I_j_G_d_north"),
+                                [("missing reference input I_j_G_d_y (I_j_G_d_{x,y,z}, Real [m/s3]: its jerk "
+                                  "(RefSample.I_j_G), inertial frame I); I_j_G_d_x, I_j_G_d_z present")]),
+    "reference inputs not all": (_drop("d_omega_d_ddot"),
+                                 [("reference inputs are all or nothing: I_p_G_d_{x,y,z}, I_v_G_d_{x,y,z}, "
+                                   "I_a_G_d_{x,y,z}, I_j_G_d_{x,y,z}, I_q_d_{x,y,z,w}, d_omega_d_{x,y,z}, "
+                                   "d_omega_d_dot_{x,y,z} declared, d_omega_d_ddot_{x,y,z} missing")]),
+    "wrong reference unit": (_set_unit("I_a_G_d_z", "m/s"),
+                             ["reference input I_a_G_d_z has unit 'm/s' = m.s-1; expected 'm/s2' = m.s-2"]),
+    "no scenario input": (_drop(*[p for p, _ in _REFERENCE_BLOCKS]),
+                          [("neither the reference inputs (I_p_G_d_{x,y,z}, I_v_G_d_{x,y,z}, I_a_G_d_{x,y,z}, "
+                            "I_j_G_d_{x,y,z}, I_q_d_{x,y,z,w}, d_omega_d_{x,y,z}, d_omega_d_dot_{x,y,z}, "
+                            "d_omega_d_ddot_{x,y,z}) nor the String parameter 'reference' naming a built-in reference "
+                            "(hover, task1, task2, task3, chirp): the suite cannot give the FMU the scenario to fly")]),
 }
 
 
@@ -254,6 +288,21 @@ def test_orientation_matrix_needs_its_parameter(shipped_fmu, names, tmp_path):
     partial = variant(shipped_fmu, tmp_path / "partial.fmu", rename("qp_u1_left_arm", "qp_u1_la"))
     assert fi.available_optional(partial)["u1_qp"] is False
     assert "missing optional output qp_u1_left_arm" in "\n".join(fi.check_interface(partial, *names))
+
+
+def test_a_built_in_reference_must_be_one_the_suite_flies(shipped_fmu, names, tmp_path):
+    """Without the reference inputs the parameter 'reference' is the scenario: its start value must
+    name one of the suite's scenarios."""
+    from controller.references import REFERENCES
+
+    def circle(root):
+        scalar(root, "reference")[0].set("start", "circle")
+
+    bad = variant(shipped_fmu, tmp_path / "JetcubController.fmu", circle)
+    assert fi.check_interface(bad, *names) == [
+        "parameter reference has start value 'circle'; without the reference inputs it must name a built-in reference "
+        "(hover, task1, task2, task3, chirp), which the suite sets to each scenario"]
+    assert fi.BUILT_IN_REFERENCES == tuple(REFERENCES)
 
 
 # --- the example in the loop ------------------------------------------------------------------
@@ -359,15 +408,18 @@ def test_example_recovers_from_a_roll_offset(example_fmu, urdf):
 
 
 def test_example_rejects_what_it_cannot_fly(example_fmu):
-    """A scenario it does not offer and a wrong step size: logged with the reason, the step fails."""
+    """A reference it cannot read (a zero quaternion I_q_d) and a wrong step size: logged with the
+    reason, the step fails."""
     from fmpy.fmi1 import FMICallException
 
     slave = Slave(example_fmu)
     try:
-        slave.initialize({"reference": "task1"})
+        slave.initialize()
+        slave.fmu.setReal([slave.vr[f"I_q_d_{a}"] for a in "xyzw"], [0.0, 0.0, 0.0, 0.0])
         with pytest.raises(FMICallException):
             slave.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
-        assert any("this controller flies only hover" in m for m in slave.messages), slave.messages
+        assert any("input I_q_d = [0.0, 0.0, 0.0, 0.0]; expected a unit quaternion" in m for m in slave.messages), \
+            slave.messages
     finally:
         slave.close()
     slave = Slave(example_fmu)

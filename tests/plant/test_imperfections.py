@@ -94,10 +94,17 @@ def test_closed_loop_with_imperfections_explicitly_zero_is_bit_identical(urdf):
                PlantConfig(fault_joint="l_elbow", fault_joint_t=10.0)]
     runs = [_rows(run_closed_loop(urdf, ref, ControllerParams(), 0.5, cfg, record_links=False)) for cfg in configs]
     assert len(runs[0]["t"]) == 51
+    # a configured (if inert) jet model or fault makes an imperfect loop, which also records the rows its
+    # checks need (verification.loops.closed_loop.record_imperfect_row); every imperfection 0 records none
+    imperfect_rows = {"T_cmd", "T_lo", "T_hi", "plant_thrust_rate_limits", "plant_thrust_bound_clips", "u1_applied",
+                      "u2_applied", "meas_t", "meas_I_p_B", "meas_I_R_B"}
+    assert runs[1].keys() == runs[0].keys()
     for cfg, rows in zip(configs[1:], runs[1:]):
-        assert rows.keys() == runs[0].keys()
-        diff = [k for k in rows if rows[k].tobytes() != runs[0][k].tobytes()]
+        assert set(rows) - set(runs[0]) in (set(), imperfect_rows) and set(runs[0]) <= set(rows)
+        diff = [k for k in runs[0] if rows[k].tobytes() != runs[0][k].tobytes()]
         assert not diff, f"{cfg}: rows {diff} differ from the default plant's"
+        if "T_cmd" in rows:  # the inert jet model: its command is its actual thrust, bit for bit
+            assert rows["T_cmd"].tobytes() == rows["T"].tobytes()
 
 
 @pytest.mark.parametrize("mode", ["ideal", "torque"])

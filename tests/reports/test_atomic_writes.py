@@ -1,4 +1,4 @@
-"""Files you can trust (issue 6 §3): an interrupted writer leaves nothing under the final name.
+"""Files you can trust: an interrupted writer leaves nothing under the final name.
 
 A separate Python process writes a long MCAP (real Task 1 samples repeated end to end); the test
 SIGKILLs it once its temporary file holds data, then checks the final name: absent, or still the

@@ -1,4 +1,4 @@
-"""Seen in a real browser (issue 6 §4): report.html in headless Chromium (Debian's `chromium`).
+"""Seen in a real browser: report.html in headless Chromium (Debian's `chromium`).
 
 The page records JavaScript errors and, after load, how many plotly figures rendered an SVG
 (attributes on <html>); --dump-dom reads them back. A screenshot must show the page: many

@@ -1,5 +1,5 @@
-"""Closed-loop properties with the controller FMU in the loop (issue 5 §2) and the falsification
-search (§3): real DART plant, the controller FMU (pythonfmu, built once here) driven by fmpy,
+"""Closed-loop properties with the controller FMU in the loop and the falsification
+search: real DART plant, the controller FMU (pythonfmu, built once here) driven by fmpy,
 pinocchio and OSQP inside it; no mocks.
 
 A case: the hover reference (level attitude R_d) flown for 2 s by the task-based controller with

@@ -1,4 +1,4 @@
-"""verification/pipeline/executor.py with real processes: a process pool, Dask LocalClusters and a separately
+"""verification/pipeline/executor/ (the package) with real processes: a process pool, Dask LocalClusters and a separately
 started ``dask scheduler`` with two ``dask worker`` processes (subprocesses on 127.0.0.1, always
 terminated). Same results on every back-end, resumption after a SIGKILL of the client and after a
 lost scheduler, a killed worker, jobs that raise, hang or kill their worker, version checks.
@@ -532,7 +532,7 @@ def test_make_executor_options():
     for kw, msg in [({"executor": "slurm"}, "--executor must be 'local' or 'dask', got 'slurm'"),
                     ({"scheduler": "tcp://x:1"}, "--scheduler tcp://x:1 needs --executor dask"),
                     ({"jobs": 0}, "--jobs must be an integer >= 1, got 0"),
-                    ({"timeout": -1}, "--timeout must be a positive number"),
+                    ({"timeout": -1}, "--job-timeout must be a positive number"),
                     ({"retries": -1}, "--retries must be an integer >= 0")]:
         with pytest.raises(ValueError, match=msg.replace("(", r"\(").replace(")", r"\)")):
             make_executor(**kw)

@@ -5,6 +5,7 @@ the running robustness."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import inspect
 import json
@@ -17,10 +18,10 @@ import pytest
 from controller.params import ControllerParams
 from controller.references import make_reference
 from reports.trace import Trace
-from verification.requirements import tasks as checks
+from verification.loops.closed_loop import run_closed_loop
 from verification.requirements import registry as requirements
 from verification.requirements import stl
-from verification.loops.closed_loop import run_closed_loop
+from verification.requirements import tasks as checks
 from verification.requirements.figures import scenario_figures
 
 EXAMPLE = stl.SPEC_DIR / "example_user.toml"
@@ -441,3 +442,240 @@ def test_evaluation_is_fast_enough(results):
     """Measured, not a benchmark: evaluating every paper spec on a full Task 2 (1801 samples)."""
     total = sum(r.seconds for r in results["task2"])
     assert total < 20.0, total
+
+
+# --- the package, the registry's threshold text, results as JSON --------------------------------------
+
+def test_the_package_keeps_the_public_api_in_small_modules():
+    """stl is a package of modules of at most ~500 lines; the names callers use are its own."""
+    from pathlib import Path
+
+    pkg = Path(stl.__file__).parent
+    sizes = {p.name: len(p.read_text().splitlines()) for p in pkg.glob("*.py")}
+    assert len(sizes) >= 8 and max(sizes.values()) <= 520, sizes
+    for name in stl.__all__:
+        assert hasattr(stl, name), name
+    assert stl.PAPER_SPECS.is_file() and stl.PAPER_SPECS.parent == stl.SPEC_DIR
+
+
+def test_the_registry_threshold_is_rendered_from_the_spec(paper_specs):
+    """Every requirement the suite's file states has its registry threshold rendered from the
+    formulas and the constants' values (no number typed twice); informational specs do not count."""
+    assert set(requirements.STL_REQUIREMENTS) == {s.requirement for s in paper_specs}
+    for rid in requirements.STL_REQUIREMENTS:
+        thr = requirements.BY_ID[rid].threshold
+        assert stl.requirement_threshold(paper_specs, rid) in thr, rid
+        for s in paper_specs:
+            if s.requirement == rid and not s.informational:
+                assert s.threshold in thr and all(f"{c.value:.6g}" in thr for c in s.constants.values()), s.id
+    assert "task1-bounded" not in requirements.BY_ID["TASK-ATTITUDE"].threshold
+    assert requirements.BY_ID["TASK1-COM"].threshold == (
+        "throughout: always[0, T] (com_error_norm < COM_BOUND (0.06 m)); full-length: always[T, T] (plant_alive > 0)")
+    with pytest.raises(KeyError):
+        stl.requirement_threshold(paper_specs, "L1-CLOSED-LOOP")
+
+
+def test_a_result_survives_its_json_form(results):
+    """SpecResult.as_dict -> JSON -> from_dict keeps status, ρ (±inf and NaN included), unit and time."""
+    rs = results["task2-frozen-I0"]
+    assert {math.isinf(r.robustness) for r in rs} == {True, False}
+    for r in rs:
+        back = stl.SpecResult.from_dict(json.loads(json.dumps(r.as_dict(), allow_nan=False)))
+        assert (back.spec, back.status, back.unit, back.t_worst, back.n_violations) == \
+            (r.spec, r.status, r.unit, r.t_worst, r.n_violations)
+        assert back.robustness == r.robustness or (math.isnan(back.robustness) and math.isnan(r.robustness))
+
+
+def test_the_robustness_summary_is_the_worst_spec(results):
+    """The worst status first (error, fail, pass), then the smallest ρ; informational and n/a
+    results do not count; None when nothing was judged."""
+    fail = [r for r in results["task2-frozen-I0"] if r.requirement == "INPUT-BOUNDS"]
+    s = stl.robustness_summary(fail)
+    worst = next(r for r in fail if r.spec == s["spec"])
+    assert worst.status == "fail" and s["task"] == "task2" and s["text"].startswith("-inf") and s["value"] is None
+    ok = [r for r in results["task1"] if r.requirement == "TASK1-COM"]
+    s = stl.robustness_summary(ok)
+    assert s["spec"] == "TASK1-COM.throughout" and s["unit"] == "m" and s["value"] > 0 and s["t"] is not None
+    errored = dataclasses.replace(ok[0], status="error", robustness=math.nan, reason="no row 'com_error'")
+    s = stl.robustness_summary(ok + [errored])
+    assert s["value"] is None and s["text"] == "not measured: no row 'com_error'"
+    info = [r for r in results["task1"] if r.informational]
+    assert info and stl.robustness_summary(info) is None
+
+
+# --- the verdicts: the STL evaluation authoritative, the Python figures the cross-check ----------------
+
+def _summaries(runs, names, sources=()):
+    """Run summaries as the worker makes them (figures and STL results), and the Traces."""
+    from verification.pipeline.campaign import Job, summarize
+
+    tasks, traces = {}, {}
+    for n in names:
+        tr = _copy(runs[n])
+        scen = tr.meta["scenario"]
+        tasks[scen] = summarize(tr, Job("task", scen, scen, duration=float(tr.meta["duration_s"]), specs=sources))
+        traces[scen] = tr
+    return tasks, traces
+
+
+def _python_verdicts(tasks, traces):
+    return (checks.check_task_com(tasks, {}) + [checks.check_task_attitude(tasks, {}), checks.check_input_bounds(tasks, {}),
+            checks.check_thrust_limits(tasks, {})] + checks.check_rank_and_sv(traces, {}))
+
+
+@pytest.fixture(scope="module")
+def summaries(runs):
+    return {"passing": _summaries(runs, ("task1", "task2", "task3")),
+            "failing": _summaries(runs, ("task1-offset", "task2-frozen-I0", "task3"))}
+
+
+@pytest.mark.parametrize("which", ["passing", "failing"])
+def test_the_move_to_stl_changed_no_status(summaries, which):
+    """The verdicts jetcub verify gives (stl_verdicts.merge: the STL status) equal the statuses
+    the Python figures give, requirement by requirement, on real passing and failing runs; each
+    carries the robustness of its worst spec, with the sign of its verdict."""
+    from reports.verdicts import validate_verdicts
+    from verification.requirements import stl_verdicts
+
+    tasks, traces = summaries[which]
+    python = _python_verdicts(tasks, traces)
+    merged = stl_verdicts.merge(python, tasks)
+    assert [v.id for v in merged] == [v.id for v in python]
+    statuses = {}
+    for p, m in zip(python, merged):
+        assert m.status == p.status == m.details["stl_status"], (m.id, p.status, m.reason)
+        rob = m.robustness
+        assert rob["spec"].split(".")[0] == m.id and rob["task"] in tasks, rob
+        assert rob["value"] is None or (rob["value"] >= 0 if m.status == "pass" else rob["value"] <= 0), (m.id, rob)
+        statuses[m.id] = m.status
+    if which == "passing":
+        assert set(statuses.values()) == {"pass"}
+    else:
+        assert {k for k, s in statuses.items() if s == "fail"} == {"TASK1-COM", "TASK2-COM", "TASK-ATTITUDE",
+                                                                    "INPUT-BOUNDS", "THRUST-LIMITS"}
+        com = next(v for v in merged if v.id == "TASK1-COM").robustness
+        fig = next(f for f in tasks["task1"]["figures"] if f["id"] == "TASK1-COM")
+        assert com["value"] == pytest.approx(fig["bound"] - fig["measured"], abs=1e-15) and com["t"] is not None
+    doc = requirements.verdicts_document(merged, PROV, "test")
+    validate_verdicts(json.loads(json.dumps(doc, allow_nan=False)))  # the schema accepts the robustness fields
+
+
+PROV = {"git_commit": "x", "packages": {}, "fmu_sha256": {}, "seed": 1, "started": "now", "duration_s": 1.0}
+
+
+def test_a_disagreement_or_a_missing_evaluation_is_an_error(summaries):
+    """If the Python figures and the STL evaluation disagree, the verdict is an error naming both;
+    a run summary without STL results makes every STL requirement it concerns an error."""
+    import copy
+
+    from verification.requirements import stl_verdicts
+
+    tasks, traces = summaries["passing"]
+    bad = copy.deepcopy(tasks)
+    next(f for f in bad["task1"]["figures"] if f["id"] == "TASK1-COM")["status"] = "fail"
+    merged = {v.id: v for v in stl_verdicts.merge(_python_verdicts(bad, traces), bad)}
+    v = merged["TASK1-COM"]
+    assert v.status == "error" and "the STL evaluation says pass" in v.reason and "Python figures say fail" in v.reason
+    assert merged["TASK3-COM"].status == "pass"
+    del bad["task3"]["stl"]
+    merged = {v.id: v for v in stl_verdicts.merge(_python_verdicts(tasks, traces), bad)}
+    assert merged["TASK3-COM"].status == "error" and "no STL results" in merged["TASK3-COM"].reason
+    assert merged["THRUST-LIMITS"].status == "error" and merged["TASK2-COM"].status == "pass"
+
+
+def test_user_requirements_become_rows_of_their_own(runs, tmp_path):
+    """A user's spec file: its requirements are verdicts with their own ids (the registry's id
+    check accepts them through extra_requirement), judged in the worker beside the suite's; one
+    that applies to no run of jetcub verify is an error, never a pass."""
+    from verification.requirements import stl_verdicts
+
+    specs, sources = stl_verdicts.read_spec_files([EXAMPLE])
+    tasks, _ = _summaries(runs, ("task1", "task2", "task3"), sources)
+    vs = {v.id: v for v in stl_verdicts.spec_verdicts(specs, tasks, {"task1": ["traces/task1.npz"]})}
+    assert set(vs) == {"USER-HOVER-COM", "USER-TASK1-ATTITUDE", "USER-THRUST-HEADROOM"}
+    assert vs["USER-HOVER-COM"].status == "error" and "nothing to judge" in vs["USER-HOVER-COM"].reason
+    att = vs["USER-TASK1-ATTITUDE"]
+    direct = {r.spec: r for r in stl.evaluate_all(specs, runs["task1"])}
+    assert att.status == stl.requirement_status([direct["USER-TASK1-ATTITUDE.settles"],
+                                                 direct["USER-TASK1-ATTITUDE.recovers"]])
+    assert att.evidence == ["traces/task1.npz"] and "settles" in att.measured and "ρ = " in att.measured
+    head = vs["USER-THRUST-HEADROOM"]
+    assert head.robustness["task"] in ("task1", "task2", "task3") and head.robustness["unit"] == "N"
+    d = head.as_dict()
+    assert d["threshold"] == "always (thrust_headroom >= HEADROOM (5 N))" and d["title"].startswith("Every jet")
+    doc = requirements.verdicts_document(list(vs.values()), PROV, "test")
+    assert [r["id"] for r in doc["requirements"][-3:]] == list(vs)  # after the registry's, in the file's order
+    with pytest.raises(ValueError, match="registered"):
+        requirements.Verdict("USER-HOVER-COM", "pass", "x")  # not without its requirement
+    with pytest.raises(ValueError, match="suite's own"):
+        requirements.extra_requirement("TASK1-COM", "t", "s", "x")
+
+
+@pytest.mark.parametrize("text,expected,line", [
+    (BASE + BASE.split("[[requirement]]")[1].join(["\n[[requirement]]", ""]), "is stated twice", 18),
+    (BASE.replace('id = "USER-1"', 'id = "TASK1-COM"'), "TASK1-COM is one of the suite's own requirements", 8),
+])
+def test_user_files_cannot_reuse_ids(tmp_path, text, expected, line):
+    """An id names one requirement: stated twice (in a file or across files) or one of the
+    suite's is a SpecError naming the file and the line."""
+    from verification.requirements import stl_verdicts
+
+    path = tmp_path / "u.toml"
+    path.write_text(text)
+    with pytest.raises(stl.SpecError) as exc:
+        stl_verdicts.read_spec_files([path])
+    assert expected in exc.value.message and exc.value.line == line, str(exc.value)
+    other = tmp_path / "v.toml"
+    other.write_text(BASE)
+    with pytest.raises(stl.SpecError, match="also stated in"):
+        stl_verdicts.read_spec_files([other, other])
+    with pytest.raises(stl.SpecError, match="evaluates the suite's spec file anyway"):
+        stl_verdicts.read_spec_files([stl.PAPER_SPECS])
+    assert stl_verdicts.read_spec_files([stl.PAPER_SPECS], reserved=False)[0]
+
+
+def test_rows_the_controller_does_not_output_are_not_applicable(runs):
+    """A spec reading a row the controller under test does not output (Trace meta absent_rows,
+    a foreign controller FMU) is n/a, naming the output; a requirement whose every spec is n/a is
+    n/a — as the Python figures say — and never a pass; a row missing for any other reason stays
+    an error."""
+    from verification.pipeline.campaign import Job, summarize
+    from verification.requirements import stl_verdicts
+
+    tr = _copy(runs["task1"])
+    qp_rows = ("u1_qp", "u2_qp", "u1_qp_tol", "u2_qp_tol", "qp_status")
+    for row in qp_rows:
+        del tr.rows[row]
+    tr.meta["absent_rows"] = {row: f"{row}_out" for row in qp_rows}
+    res = [r for r in stl.evaluate_all(stl.load_specs(), tr) if r.requirement == "INPUT-BOUNDS"]
+    assert {r.status for r in res} == {"n/a"} and "the controller under test has no output" in res[0].reason
+    assert stl.requirement_status(res) == "n/a" and stl.robustness_summary(res) is None
+    summary = summarize(tr, Job("task", "task1", "task1", duration=3.0))
+    python = checks.check_input_bounds({"task1": summary, "task2": summary, "task3": summary}, {})
+    assert python.status == "n/a"
+    (merged,) = stl_verdicts.merge([python], {"task1": summary}, expected=("task1",))
+    assert merged.status == "n/a" and merged.reason and merged.robustness is None
+    del tr.meta["absent_rows"]
+    res = [r for r in stl.evaluate_all(stl.load_specs(), tr) if r.requirement == "INPUT-BOUNDS"]
+    assert stl.requirement_status(res) == "error" and "no row" in res[0].reason
+
+
+def test_or_zero_reads_a_row_or_zeros_where_the_controller_states_none(runs):
+    """or_zero(row, like): the row; zeros shaped like ``like`` where the Trace meta says the
+    controller does not output it (a controller without a QP states no tolerance: THRUST-LIMITS
+    is judged with 0, as the Python figures do); a row missing otherwise is an error; the first
+    argument must be a Trace row."""
+    spec = _by_id(stl.load_specs())["THRUST-LIMITS.max"]
+    tr = _copy(runs["task1"])
+    base = stl.evaluate(spec, tr)
+    del tr.rows["u1_qp_tol"]
+    assert stl.evaluate(spec, tr).status == "error"
+    tr.meta["absent_rows"] = {"u1_qp_tol": "qp_u1_tol_<jet>"}
+    r = stl.evaluate(spec, tr)
+    T_cmd = tr["T"] + tr["u1"] * tr.meta["period_s"]
+    assert r.status == base.status == "pass"
+    assert r.robustness == pytest.approx(float(np.min(np.asarray(tr.meta["plant_T_max"]) - T_cmd)), abs=1e-12)
+    bad = BASE.replace('com_error_norm = { from = "norm(com_error)", unit = "m" }',
+                       'com_error_norm = { from = "or_zero(norm(com_error), T)", unit = "m" }')
+    with pytest.raises(stl.SpecError, match=r"or_zero\(row, like\): the first argument is a Trace row"):
+        stl.loads_specs(bad)

@@ -123,3 +123,35 @@ def test_reduced_case_rejects_bad_fields():
         ReducedCase(G_B_I0=np.eye(3), c0=50.0, c1=50.0, E0=2 * np.eye(3))
     with pytest.raises(ValueError, match="reference"):
         ReducedCase(G_B_I0=np.eye(3), c0=50.0, c1=50.0, reference="task9")
+
+
+def test_seeded_draws_do_not_depend_on_the_modules_loaded_in_the_process(tmp_path, monkeypatch):
+    """Hypothesis draws literal constants of the process's local modules; inside
+    process_independent_draws a seeded search draws the same values whatever was imported before
+    (the reason one seed gives the same falsification cases on every executor)."""
+    import importlib
+
+    from hypothesis import given, seed, settings
+    from hypothesis import strategies as st
+
+    from verification.search.strategies import process_independent_draws
+
+    def draws():
+        out = []
+
+        @seed(7)
+        @settings(max_examples=300, database=None, deadline=None)
+        @given(st.floats(0.0, 1.0))
+        def collect(x):
+            out.append(x)
+
+        with process_independent_draws():
+            collect()
+        return out
+
+    before = draws()
+    (tmp_path / "jetcub_probe_constants.py").write_text(
+        "VALUES = (" + ", ".join(f"0.{i:03d}7314159" for i in range(200)) + ")\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.import_module("jetcub_probe_constants")
+    assert draws() == before

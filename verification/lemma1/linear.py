@@ -1,4 +1,4 @@
-"""Linear analysis of the reduced attitude loop (17)–(18) about R = R_d at hover (issue 5, Sec. 4).
+"""Linear analysis of the reduced attitude loop (17)–(18) about R = R_d at hover.
 
 Hover: R_d constant, ω_d = ω̇_d = ω̈_d = 0, so h^d = 0 and h̃ = ^{G[B]}h_ω. State (9):
 

@@ -204,9 +204,50 @@ def finish_trace(trace: Trace) -> Trace:
     return trace
 
 
+#: PlantConfig fields that are settings of the perfect plant, not imperfections
+_PLANT_SETTINGS = ("dt", "joint_mode", "K_P_s", "K_I_s")
+
+
+def loop_imperfections(urdf, plant_config: PlantConfig | None = None, interface: InterfaceConfig | None = None,
+                       controller_urdf=None) -> dict | None:
+    """What makes a loop imperfect, JSON-able (Trace meta['imperfections']), or None for the perfect
+    loop: ``plant`` the PlantConfig fields that differ from their defaults (but dt, joint_mode and the
+    eq. (9) gains), ``interface`` the InterfaceConfig fields that differ from theirs, ``plant_urdf`` /
+    ``controller_urdf`` the file names when the controller's model is not the plant's robot."""
+    out = {}
+    cfg = plant_config or PlantConfig()
+    if cfg.jet_imperfect or cfg.fault_joint:
+        default = PlantConfig()
+        out["plant"] = {f: getattr(cfg, f) for f in cfg.__dataclass_fields__
+                        if f not in _PLANT_SETTINGS and getattr(cfg, f) != getattr(default, f)}
+    if interface is not None and not interface.perfect:
+        default = InterfaceConfig()
+        out["interface"] = {f: getattr(interface, f) for f in interface.__dataclass_fields__
+                            if getattr(interface, f) != getattr(default, f)}
+    if controller_urdf is not None and Path(controller_urdf) != Path(urdf):
+        out.update(plant_urdf=Path(urdf).name, controller_urdf=Path(controller_urdf).name)
+    return out or None
+
+
+def record_imperfect_row(trace: Trace, plant, seen, applied) -> None:
+    """The rows of an imperfect loop (:func:`loop_imperfections` not None), at control step k:
+    T_cmd [N] the commanded thrusts (the plant's integral of u1; T is the actual thrust), T_lo, T_hi
+    [N] the bounds of the actual thrust in force at t_k (``plant.thrust_bounds()``: reduced after a
+    jet fault), plant_thrust_rate_limits, plant_thrust_bound_clips (the actual thrust's cumulative
+    counters, JetPlant), u1_applied [N/s], u2_applied [rad/s] (what the plant gets over
+    [t_k, t_k+1): the controller's u1, u2 after the interface's command delay), meas_t [s] (when the
+    reading the controller used was taken), meas_I_p_B [m], meas_I_R_B (that reading's base pose)."""
+    lo, hi = plant.thrust_bounds()
+    trace.append(T_cmd=np.array(plant.T_cmd, dtype=float), T_lo=lo, T_hi=hi,
+                 plant_thrust_rate_limits=np.array(plant.thrust_rate_limit_count),
+                 plant_thrust_bound_clips=np.array(plant.thrust_bound_clip_count),
+                 u1_applied=np.array(applied[0], dtype=float), u2_applied=np.array(applied[1], dtype=float),
+                 meas_t=float(seen.t), meas_I_p_B=np.array(seen.I_p_B), meas_I_R_B=np.array(seen.I_R_B))
+
+
 def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, plant_config: PlantConfig | None = None,
                     initial: dict | None = None, record_links: bool = True, posture_schedule: bool = True,
-                    controller_urdf=None) -> Trace:
+                    controller_urdf=None, interface: InterfaceConfig | None = None, stop=None) -> Trace:
     """Fly ``reference`` (object with ``sample(t)``) for ``duration`` seconds.
 
     ``initial`` overrides the plant's initial state (keys of JetPlant.reset; ``T`` replaces the trim
@@ -217,25 +258,44 @@ def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, 
     ``record_links`` adds every DART body's pose (rows link_p, link_q) for the 3D views.
     ``posture_schedule``: with a trimmed start posture, s_r follows :class:`PostureSchedule`.
     ``controller_urdf``: see :func:`loop_setup`.
+    ``interface``: the imperfections between plant and controller (plant.sensors), per step
+    measure -> controller -> actuate -> plant.advance; None or ``InterfaceConfig()``: none.
+    With any imperfection (``plant_config``'s, the interface's, a controller_urdf that is not the
+    plant's) meta['imperfections'] says which and the rows of :func:`record_imperfect_row` are
+    recorded; without one the run is the perfect loop's, bit for bit (no extra meta, no extra rows).
     A run whose plant diverges stops there: meta['diverged'] = {t, reason} (else None) and the
-    trace holds the steps up to it.
+    trace holds the steps up to it. ``stop``: None, or ``stop(trace) -> reason | None`` asked after
+    every recorded row (rows still lists): a reason ends the run there, meta['stopped'] = {t, reason}
+    (a search that needs only a verdict stops a run whose failure is already certain).
     """
     setup = loop_setup(urdf, reference, params, duration, plant_config, initial, record_links, posture_schedule,
                        controller_urdf)
     plant, trace, schedule = setup.plant, setup.trace, setup.schedule
     ctrl = FlightController(setup.model, setup.params)
     state = ctrl.initial_state()
+    imperfect = loop_imperfections(urdf, setup.plant.config, interface, controller_urdf)
+    iface = Interface(interface) if imperfect is not None and interface is not None else None
+    if imperfect is not None:
+        trace.meta["imperfections"] = imperfect
     for k in range(setup.n_steps + 1):
         t = k * setup.params.period
         ps = plant.state()
         sample = reference.sample(min(t, reference.duration))
         ref = to_refpoint(sample, scheduled_s_r(schedule, reference, t))
-        meas = Measurement(ps.I_p_B, ps.I_R_B, ps.I_v_B, ps.I_omega_B, ps.s, ps.ds, ps.T)
+        seen = ps if iface is None else iface.measure(ps)  # what the controller sees at t_k
+        meas = Measurement(seen.I_p_B, seen.I_R_B, seen.I_v_B, seen.I_omega_B, seen.s, seen.ds, seen.T)
         u1, u2, state, d = ctrl.step(state, meas, ref)
+        applied = (u1, u2) if iface is None else iface.actuate(u1, u2)  # what the plant gets over the period
         record_row(trace, t, plant, ps, sample, u1, u2, d, record_links)
+        if imperfect is not None:
+            record_imperfect_row(trace, plant, seen, applied)
+        why = None if stop is None else stop(trace)
+        if why:
+            trace.meta["stopped"] = {"t": t, "reason": str(why)}
+            break
         if k < setup.n_steps:
             try:
-                plant.advance(u1, u2, setup.n_sub)
+                plant.advance(applied[0], applied[1], setup.n_sub)
             except PlantDiverged as exc:
                 # the trace so far is the evidence: keep it, mark the run as diverged
                 trace.meta["diverged"] = {"t": exc.t, "reason": str(exc)}

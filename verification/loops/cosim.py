@@ -51,12 +51,14 @@ from controller.frames import R_to_quat_xyzw
 from controller.laws import Diagnostics
 from controller.params import ControllerParams
 from plant.dart_plant import PlantConfig, PlantDiverged, PlantState
+from plant.sensors import Interface
 
 from reports.trace import Trace
 
 from fmus.controller_fmu import DIAGNOSTICS, diagnostic_labels, parameter_values
 
-from verification.loops.closed_loop import finish_trace, loop_setup, record_row
+from verification.loops.closed_loop import (finish_trace, loop_imperfections, loop_setup, record_imperfect_row,
+                                           record_row)
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -338,7 +340,7 @@ class PlantFmu(FmuInstance):
     jet_frames_free = True  # the jet frames are FMU outputs read with the state anyway
 
     def __init__(self, fmu_path, start: dict, config: PlantConfig, joint_names, jet_names,
-                 instance_name: str = "plant"):
+                 instance_name: str = "plant", bounds_plant=None):
         from fmus.plant_fmu import start_values
 
         super().__init__(fmu_path, instance_name)
@@ -358,6 +360,12 @@ class PlantFmu(FmuInstance):
             self._clip_real = self.vars(var_names("thrust_clip_max", jet_names) + var_names("joint_clip_max", joint_names))
             self._clip_int = self.vars([f"thrust_clip_count_{k}" for k in jet_names]
                                        + [f"joint_clip_count_{j}" for j in joint_names] + ["rate_saturations"])
+            # an imperfect loop's outputs (read when asked): the commanded thrust, the actual thrust's counters;
+            # the bounds in force from ``bounds_plant`` (a JetPlant with the same PlantConfig: they depend on it only)
+            self._T_cmd = self.vars(var_names("T_cmd", jet_names))
+            self._actual_int = self.vars([f"thrust_rate_limit_count_{k}" for k in jet_names]
+                                         + [f"thrust_bound_clip_count_{k}" for k in jet_names])
+            self._bounds_plant = bounds_plant
             self.steps = 0
             self._read()
         except BaseException:
@@ -388,6 +396,25 @@ class PlantFmu(FmuInstance):
     def jet_frames(self) -> tuple[np.ndarray, np.ndarray]:
         return self._jet_p, self._jet_l
 
+    @property
+    def T_cmd(self) -> np.ndarray:
+        """Commanded thrusts (m,) [N] (FMU outputs T_cmd_<jet>)."""
+        return self.get(self._T_cmd)
+
+    @property
+    def thrust_rate_limit_count(self) -> np.ndarray:
+        return self.get(self._actual_int)[:self.m]
+
+    @property
+    def thrust_bound_clip_count(self) -> np.ndarray:
+        return self.get(self._actual_int)[self.m:]
+
+    def thrust_bounds(self, t: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds (T_lo, T_hi) (m,) [N] of the actual thrust at t [s] (default: now), as JetPlant.thrust_bounds."""
+        if self._bounds_plant is None:
+            raise ValueError("PlantFmu.thrust_bounds needs bounds_plant (a JetPlant with the same PlantConfig)")
+        return self._bounds_plant.thrust_bounds(self.steps * self.config.dt if t is None else t)
+
     def set_state(self, state, steps: int | None = None) -> None:
         """fmi2SetFMUstate, then re-read the outputs; ``steps``: physics steps at that state (for PlantState.t)."""
         super().set_state(state)
@@ -406,10 +433,14 @@ class PlantFmu(FmuInstance):
 def run_cosim(urdf, reference, params: ControllerParams, duration: float, plant_config: PlantConfig | None = None,
               initial: dict | None = None, record_links: bool | None = None, posture_schedule: bool = True, *,
               controller_fmu, plant_fmu=None, coupling: str = "gauss-seidel",
-              orientation_input: str = "matrix") -> Trace:
+              orientation_input: str = "matrix", controller_urdf=None, interface=None) -> Trace:
     """Fly ``reference`` with the controller FMU (and the plant FMU if ``plant_fmu``) for
     ``duration`` s; arguments as :func:`verification.loops.closed_loop.run_closed_loop`. ``record_links``
-    (default: True with the in-process plant) needs the in-process plant."""
+    (default: True with the in-process plant) needs the in-process plant. ``interface``
+    (plant.sensors.InterfaceConfig) sits between the master's plant outputs and the controller's
+    inputs (measure), and between the coupling's command and the plant's inputs (actuate);
+    ``controller_urdf``: the robot of the controller FMU's model (its bundled, nominal one) when the
+    plant's ``urdf`` is a perturbed robot. Imperfect loops get the rows and meta of run_closed_loop."""
     if coupling not in COUPLINGS:
         raise ValueError(f"run_cosim: coupling = {coupling!r}; expected one of {', '.join(COUPLINGS)}")
     if record_links is None:
@@ -417,25 +448,36 @@ def run_cosim(urdf, reference, params: ControllerParams, duration: float, plant_
     if record_links and plant_fmu is not None:
         raise ValueError("run_cosim: record_links = True needs the in-process plant (the plant FMU does not output "
                          "link poses); pass record_links=False")
-    setup = loop_setup(urdf, reference, params, duration, plant_config, initial, record_links, posture_schedule)
+    setup = loop_setup(urdf, reference, params, duration, plant_config, initial, record_links, posture_schedule,
+                       controller_urdf)
     model, trace, h, n_sub = setup.model, setup.trace, setup.params.period, setup.n_sub
+    imperfect = loop_imperfections(urdf, setup.plant.config, interface, controller_urdf)
+    iface = Interface(interface) if imperfect is not None and interface is not None else None
+    if imperfect is not None:
+        trace.meta["imperfections"] = imperfect
     trace.meta.update(coupling=coupling, controller_fmu=Path(controller_fmu).name,
                       plant="in-process" if plant_fmu is None else Path(plant_fmu).name)
     joints, jets = model.joint_names, [j.name for j in model.jets]
     with ControllerFmu(controller_fmu, model, setup.params, reference, orientation_input=orientation_input,
                        posture_schedule=setup.schedule is not None) as ctrl:
-        plant = setup.plant if plant_fmu is None else PlantFmu(plant_fmu, setup.start, setup.plant.config, joints, jets)
+        plant = setup.plant if plant_fmu is None else PlantFmu(plant_fmu, setup.start, setup.plant.config, joints, jets,
+                                                               bounds_plant=setup.plant)
         try:
             held = ctrl.outputs()[:2]  # the controller's outputs before its first step (u = 0)
             for k in range(setup.n_steps + 1):
                 t = k * h
                 ps = plant.state()
-                u1, u2, d = ctrl.step(t, ps)
+                seen = ps if iface is None else iface.measure(ps)  # what the controller FMU is given at t_k
+                u1, u2, d = ctrl.step(t, seen)
                 sample = ctrl.reference_sample  # the reference the FMU used at t (the same function, exactly)
                 # ω̇_d is not an FMU output: the master's own copy of the (same, analytic) reference
                 sample.d_omega_d_dot = reference.sample(min(t, reference.duration)).d_omega_d_dot
                 applied = (u1, u2) if coupling == "gauss-seidel" else held
                 record_row(trace, t, plant, ps, sample, applied[0], applied[1], d, record_links)
+                if iface is not None:
+                    applied = iface.actuate(*applied)
+                if imperfect is not None:
+                    record_imperfect_row(trace, plant, seen, applied)
                 if k < setup.n_steps:
                     try:
                         if plant_fmu is None:

@@ -15,7 +15,6 @@ import math
 import os
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -52,6 +51,11 @@ class Job:
     record_links: bool = False
     controller_fmu: str | None = None  # fly with this controller FMU in the loop (fmpy master), else direct
     label: str | None = None
+    #: the user's STL spec files evaluated on a task run besides the suite's: ((path, text), ...)
+    specs: tuple = ()
+    #: ``controller_fmu`` is a controller FMU of the contract (docs/fmu-interface.md), flown by
+    #: verification.loops.foreign; ``gains`` are then its parameters (e.g. c0, c1)
+    foreign: bool = False
 
 
 def run_job(job: Job) -> dict:
@@ -73,6 +77,10 @@ def _run_job(job: Job) -> dict:
     from verification.robot.description import urdf_path
     from verification.requirements.figures import DURATIONS
 
+    if job.foreign:
+        from verification.pipeline.foreign import run_foreign_job
+
+        return run_foreign_job(job)
     duration = DURATIONS[job.scenario] if job.duration is None else job.duration
     params = ControllerParams(kind=job.controller, **job.gains)
     t0 = time.perf_counter()
@@ -90,7 +98,9 @@ def _run_job(job: Job) -> dict:
 
 def summarize(trace, job: Job, wall: float = math.nan) -> dict:
     """The JSON-able summary of one run's Trace (what run_job returns): its figures, stability,
-    Lemma 1 coverage, the thinned rotation-error series; saves the Trace to ``job.save``."""
+    Lemma 1 coverage, the thinned rotation-error series, for a task run the STL results of the
+    suite's and ``job.specs``' specs (``stl``, with the evaluation's wall time ``stl_s``); saves the
+    Trace to ``job.save``."""
     from verification.lemma1 import sampled as lemma1_loop
     from verification.requirements.figures import scenario_figures
 
@@ -102,7 +112,7 @@ def summarize(trace, job: Job, wall: float = math.nan) -> dict:
     rot = np.asarray(trace["rot_error"], dtype=float)
     com = np.linalg.norm(np.asarray(trace["com_error"], dtype=float), axis=1)
     diverged = trace.meta.get("diverged")
-    qp_fail = int(np.sum(np.asarray(trace["qp_status"]) != 0))
+    qp_fail = int(np.sum(np.asarray(trace["qp_status"]) != 0)) if "qp_status" in trace.rows else 0
     finite = bool(np.all(np.isfinite(rot)) and np.all(np.isfinite(com)))
     complete = diverged is None and qp_fail == 0 and finite and len(t) > 0 and t[-1] >= duration - 1e-9
     rot_max = float(np.max(rot)) if finite else None
@@ -117,7 +127,14 @@ def summarize(trace, job: Job, wall: float = math.nan) -> dict:
         "figures": [f.as_dict() for f in figs],
         "t": t[::THIN].tolist(), "rot_error": np.nan_to_num(rot[::THIN], nan=-1.0).tolist(),
     }
-    if job.controller == "task-based" and not lemma1_loop.missing_rows(trace):
+    if job.group == "task":  # the STL requirements, evaluated here in the worker (~1 s per task)
+        from verification.requirements.stl_verdicts import evaluate_run
+
+        t_stl = time.perf_counter()
+        out["stl"] = evaluate_run(trace, job.specs)
+        out["stl_s"] = time.perf_counter() - t_stl
+    if (job.controller == "task-based" or job.foreign and trace.meta.get("c0") is not None
+            and trace.meta.get("c1") is not None) and not lemma1_loop.missing_rows(trace):
         s = lemma1_loop.summary(trace)
         out["lemma1"] = {k: s[k] for k in ("checked", "informative", "coverage", "violations")}
     if job.save:
@@ -138,21 +155,23 @@ def fig2_gains(seed: int, n: int) -> list[dict]:
     return [{k: float(rng.uniform(*STABLE_RANGES[k])) for k in ("c0", "c1", "c2")} for _ in range(n)]
 
 
-def plan(out_dir: Path, quick: bool, seed: int, controller_fmu: str | None = None) -> list[Job]:
+def plan(out_dir: Path, quick: bool, seed: int, controller_fmu: str | None = None, specs: tuple = ()) -> list[Job]:
     """Every job of a verify run: tasks 1-3 (task-based, full length, with the controller FMU in
-    the loop when ``controller_fmu``), FIG2 (three controllers), STABLE-RANGE, the paper as printed
-    and the ablation (direct calls), and the λ_m trade-off. ``quick`` trims every campaign but the
-    tasks (QUICK)."""
+    the loop when ``controller_fmu``; ``specs``: the user's spec files evaluated on them), FIG2
+    (three controllers), STABLE-RANGE, the paper as printed and the ablation (direct calls), and
+    the λ_m trade-off. ``quick`` trims every campaign but the tasks (QUICK)."""
     from controller.params import PAPER_AS_PRINTED, PRINTED_OPTIONS
 
     out_dir = Path(out_dir)
     jobs = [Job("task", name, name, save=str(out_dir / "traces" / f"{name}.npz"), record_links=True,
-                controller_fmu=controller_fmu) for name in ("task1", "task2", "task3")]
+                controller_fmu=controller_fmu, specs=tuple(specs)) for name in ("task1", "task2", "task3")]
     n_fig2, chirp_len = (QUICK["fig2_runs"], QUICK["chirp"]) if quick else (FIG2_EXPERIMENTS, None)
     for i, g in enumerate(fig2_gains(seed, n_fig2)):
         for label, (kind, extra) in FIG2_CONTROLLERS.items():
             gains = {"c0": g["c0"], "c1": g["c1"]} if kind == "task-based" else {"c2": g["c2"]}
-            jobs.append(Job("fig2", f"{label}/{i}", "chirp", kind, chirp_len, dict(gains, **extra), label=label))
+            chirp_trace = str(out_dir / "traces" / "chirp.npz") if i == 0 and label == "task-based" else None  # REFERENCES
+            jobs.append(Job("fig2", f"{label}/{i}", "chirp", kind, chirp_len, dict(gains, **extra), label=label,
+                            save=chirp_trace))
     c0s, c1s, c2s = ((30.0, 75.0, 150.0), (30.0, 75.0, 150.0), (20.0, 60.0, 120.0)) if quick else \
         (STABLE_C0, STABLE_C1, STABLE_C2)
     scan_len = QUICK["stable"] if quick else None
@@ -172,34 +191,27 @@ def plan(out_dir: Path, quick: bool, seed: int, controller_fmu: str | None = Non
     return jobs
 
 
-def run_jobs(jobs: list[Job], n_workers: int, progress=None) -> list[dict]:
-    """Run jobs on a process pool (n_workers = 1: in this process); results in job order.
-    Longest jobs first for a better packing; ``progress(done, total, job)`` after each."""
+def run_jobs(jobs: list[Job], n_workers: int, progress=None, executor=None) -> list[dict]:
+    """Run jobs on ``executor`` (verification.pipeline.executor; default: a local pool of
+    ``n_workers`` processes, 1 = this process); results in job order. Longest jobs first for a
+    better packing; ``progress(done, total, job)`` after each."""
+    from verification.pipeline.executor import make_executor
     from verification.requirements.figures import DURATIONS
 
-    order = sorted(range(len(jobs)), key=lambda i: -(jobs[i].duration or DURATIONS[jobs[i].scenario]))
-    results: list[dict | None] = [None] * len(jobs)
-    if n_workers <= 1:
-        for done, i in enumerate(order, 1):
-            results[i] = run_job(jobs[i])
-            if progress:
-                progress(done, len(jobs), jobs[i])
-        return results
-    with ProcessPoolExecutor(max_workers=n_workers) as pool:
-        futures = {pool.submit(run_job, jobs[i]): i for i in order}
-        from concurrent.futures import as_completed
+    by_label = {f"{j.group} {j.key}": j for j in jobs}
 
-        for done, fut in enumerate(as_completed(futures), 1):
-            i = futures[fut]
-            try:
-                results[i] = fut.result()
-            except Exception as exc:  # noqa: BLE001 - a worker that died: the job's result is an error
-                results[i] = {"group": jobs[i].group, "key": jobs[i].key, "scenario": jobs[i].scenario,
-                              "controller": jobs[i].label or jobs[i].controller, "gains": jobs[i].gains,
-                              "error": f"the worker failed: {type(exc).__name__}: {exc}", "traceback": ""}
-            if progress:
-                progress(done, len(jobs), jobs[i])
-    return results
+    def report(p):
+        if progress and p.last is not None and not p.finished:
+            progress(p.done, p.total, by_label.get(p.last))
+
+    own = executor is None
+    ex = make_executor("local", jobs=max(1, n_workers)) if own else executor
+    try:
+        return ex.map(run_job, jobs, progress=report if progress else None,
+                      cost=lambda j: j.duration or DURATIONS[j.scenario], label="closed-loop runs")
+    finally:
+        if own:
+            ex.close()
 
 
 def default_workers() -> int:

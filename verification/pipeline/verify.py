@@ -7,7 +7,8 @@ Output directory layout (every file written to a temporary name and renamed):
   results.json        the bundle the report renders (traces, Fig. 2, stable range, exploration, FMUs)
   campaign.json       every run's summary
   traces/<task>.npz   the full Trace of each task
-  <task>.mcap         one Foxglove MCAP per task run (reports/mcap_writer.py), /verdicts included
+  <task>.mcap         one Foxglove MCAP per task run (reports/mcap_writer.py), /verdicts included, and the
+                      channels of docs/mcap-schema.md: /qp/solution, /plant/clips, /robustness/<spec id>
   report.html         the self-contained report (reports/html.py)
   junit.xml           the requirements as JUnit test cases (with --junit)
   verify.log          written when the run stopped on an exception: its traceback
@@ -36,10 +37,14 @@ from pathlib import Path
 
 import numpy as np
 
+from verification.requirements import baselines, references
 from verification.requirements import campaigns as cc
 from verification.requirements import tasks as checks
-from verification.pipeline.campaign import plan, run_jobs
-from verification.requirements.registry import REQUIREMENTS, Verdict, error, judged, verdicts_document
+from verification.pipeline.campaign import plan, run_job
+from verification.pipeline.executor import ExecutorError, make_executor, saved_files_exist
+from verification.requirements import stl_verdicts
+from verification.requirements.registry import (REQUIREMENTS, STL_REQUIREMENTS, SUITE_SPECS, Verdict, error, judged,
+                                                verdicts_document)
 from verification.robot.description import atomic_write_text
 
 PACKAGES = ("jetcub", "dartpy", "pin", "icub-models", "numpy", "scipy", "osqp", "fmpy", "pythonfmu", "control",
@@ -136,6 +141,8 @@ def guarded(rids, fn, *args, **kw) -> list[Verdict]:
     in ``rids`` an ``error`` whose reason is the exception (traceback in its details)."""
     try:
         res = fn(*args, **kw)
+    except ExecutorError:  # the campaign's executor is gone (e.g. a lost scheduler): the run stops, resumable
+        raise
     except Exception as exc:  # noqa: BLE001 - the verdict carries the error
         tb = traceback.format_exc()
         return [error(rid, f"the check raised {type(exc).__name__}: {exc}", {"traceback": tb}) for rid in rids]
@@ -145,8 +152,9 @@ def guarded(rids, fn, *args, **kw) -> list[Verdict]:
 class VerifyRun:
     """The state of one ``jetcub verify`` run: what has been measured so far and the outputs."""
 
-    def __init__(self, out: Path, quick: bool, jobs: int, seed: int, progress: bool):
+    def __init__(self, out: Path, quick: bool, jobs: int, seed: int, progress: bool, executor=None):
         self.out, self.quick, self.jobs, self.seed = out, quick, jobs, seed
+        self.executor = executor  # every campaign of the run (verification.pipeline.executor)
         self.prog = Progress(progress)
         self.started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
         self.t0 = time.perf_counter()
@@ -156,6 +164,7 @@ class VerifyRun:
         self.results: list[dict] = []
         self.bundle_extra: dict = {}
         self.use_fmu = False
+        self.user_specs, self.spec_sources = [], ()  # the user's STL specs (--spec): Spec list, (path, text)
         self.stage_seconds: dict[str, float] = {}
 
     # --- the stages ------------------------------------------------------------------------
@@ -165,6 +174,7 @@ class VerifyRun:
         from verification.requirements import fmu_checks as fmu_check
         vs = guarded(("FMU-VALID", "FMU-EQUIVALENT"), fmu_check.verdicts, self.out, self.quick, self.fmu_info)
         self.verdicts += vs
+        self.verdicts += guarded(("FMU-STATE",), fmu_check.state_verdict, self.out, self.quick)
         cfmu = fmu_check.controller_fmu_path(self.out)
         self.use_fmu = cfmu.is_file() and all(v.status == "pass" for v in vs)
         if not self.use_fmu:
@@ -173,9 +183,10 @@ class VerifyRun:
         return str(cfmu) if self.use_fmu else None
 
     def campaign(self, controller_fmu: str | None) -> None:
-        job_list = plan(self.out, self.quick, self.seed, controller_fmu)
-        self.prog.note(f"{len(job_list)} closed-loop runs on {self.jobs} worker(s)")
-        self.results = run_jobs(job_list, self.jobs, lambda d, n, j: self.prog(d, n, f"{j.group} {j.key}"))
+        job_list = plan(self.out, self.quick, self.seed, controller_fmu, specs=self.spec_sources)
+        self.prog.note(f"{len(job_list)} closed-loop runs on {self.executor.describe()}")
+        self.results = self.executor.map(run_job, job_list, cost=_job_cost, reusable=saved_files_exist,
+                                         label="closed-loop runs")
 
     def task_verdicts(self) -> dict:
         from reports.trace import Trace
@@ -186,15 +197,18 @@ class VerifyRun:
             self.prog.note(f"{name} raised: {msg}")
         traces = {n: Trace.load(r["trace"]) for n, r in tasks.items() if r.get("trace")}
         evidence = {n: [str(Path(r["trace"]).relative_to(self.out))] for n, r in tasks.items() if r.get("trace")}
+        self.verdicts += guarded(("REFERENCES",), references.verify_references, traces, evidence, self.results, self.out)
         if failed:  # a task that raised: its verdicts are errors, with the reason
             why = "; ".join(f"{n}: {m}" for n, m in failed.items())
             for rid in ("TASK1-COM", "TASK2-COM", "TASK3-COM", "TASK-ATTITUDE", "INPUT-BOUNDS", "THRUST-LIMITS",
                         "THRUST-SATURATION", "JOINT-SATURATION", "INERTIA-DRIFT", "RANK-A-BBAR", "SV-JW",
                         "L1-CLOSED-LOOP", "L1-COVERAGE"):
                 self.verdicts.append(error(rid, f"a task run raised — {why}"))
+            self.verdicts += [error(rid, f"a task run raised — {why}", requirement=req) for rid, req in
+                              stl_verdicts.run_requirements(self.user_specs).items()]
             self.tasks, self.traces, self.evidence = tasks, traces, evidence
             return traces
-        v = self.verdicts
+        v, n0 = self.verdicts, len(self.verdicts)
         v += guarded(("TASK1-COM", "TASK2-COM", "TASK3-COM"), checks.check_task_com, tasks, evidence)
         v += guarded(("TASK-ATTITUDE",), checks.check_task_attitude, tasks, evidence)
         v += guarded(("INPUT-BOUNDS",), checks.check_input_bounds, tasks, evidence)
@@ -205,6 +219,8 @@ class VerifyRun:
         v += guarded(("RANK-A-BBAR", "SV-JW"), checks.check_rank_and_sv, traces, evidence)
         v += guarded(("L1-CLOSED-LOOP",), checks.check_l1_closed_loop, traces, evidence)
         v += guarded(("L1-COVERAGE",), _coverage, traces, evidence, self.results, tasks.get("task1"))
+        self.verdicts[n0:] = stl_merged(self.verdicts[n0:], tasks)  # the STL specs judge what they state
+        self.verdicts += stl_user_verdicts(self.user_specs, tasks, evidence)
         self.tasks, self.traces, self.evidence = tasks, traces, evidence
         return traces
 
@@ -221,7 +237,7 @@ class VerifyRun:
     def analysis_verdicts(self) -> None:
         self.prog.note("reduced-loop Lemma 1 checks, linear analysis, oracle")
         rng = np.random.default_rng(self.seed)
-        self.verdicts += reduced_loop_verdicts(rng, self.quick, self.jobs, self.traces.get("task1"))
+        self.verdicts += reduced_loop_verdicts(rng, self.quick, self.jobs, self.traces.get("task1"), self.executor)
         self.verdicts += guarded(("LINEAR-ANALYSIS",), linear_verdict)
         self.verdicts += guarded(("PLANT-ORACLE",), oracle_verdict, 5 if self.quick else 20, self.seed)
 
@@ -229,11 +245,29 @@ class VerifyRun:
         self.prog.note("property-based exploration and closed-loop falsification")
         try:
             from verification.search import falsify
-            self.bundle_extra["exploration"] = falsify.exploration_bundle(self.out, self.quick, self.seed,
-                                                                          jobs=self.jobs)
+            self.bundle_extra["exploration"] = falsify.exploration_bundle(
+                self.out, self.quick, self.seed, map_fn=self.executor.mapper("exploration"))
             self.bundle_extra["exploration_traces"] = falsify.exploration_traces(self.out)
+        except ExecutorError:
+            raise
         except Exception as exc:  # noqa: BLE001 - an output that failed: exit 3
             self._output_failed("exploration.json", exc)
+
+    def margins(self) -> None:
+        """MARGIN-<AXIS>, MARGIN-COMBINED, FAULT-FLAMEOUT (verification.pipeline.robustness: the quick
+        plan with --quick, else the full one) on this run's executor; DIR/margins.json."""
+        from verification.pipeline import robustness
+
+        plan = robustness.QUICK if self.quick else robustness.FULL
+        self.prog.note(f"robustness margins: {plan.describe()}")
+        vs, doc = robustness.guarded_margin_verdicts(plan, self.seed, self.executor)
+        self.verdicts += vs
+        if doc is not None:
+            self.bundle_extra["margins"] = robustness.margins_bundle(doc)
+            try:
+                write_json(self.out / "margins.json", doc)
+            except Exception as exc:  # noqa: BLE001 - an output that failed: exit 3
+                self._output_failed("margins.json", exc)
 
     def _output_failed(self, name: str, exc: BaseException) -> None:
         self.outputs_failed.append(f"{name}: {type(exc).__name__}: {exc}")
@@ -252,7 +286,10 @@ class VerifyRun:
         return {"git_commit": _git_commit(), "packages": _packages(),
                 "fmu_sha256": {k: v.get("sha256") for k, v in self.fmu_info.items()}, "seed": self.seed,
                 "started": self.started, "duration_s": time.perf_counter() - self.t0, "quick": self.quick,
-                "workers": self.jobs, "tasks_via_fmu": self.use_fmu, "stage_seconds": dict(self.stage_seconds)}
+                "executor": self.executor.provenance() if self.executor is not None else None,
+                "workers": self.jobs, "tasks_via_fmu": self.use_fmu, "stage_seconds": dict(self.stage_seconds),
+                "user_specs": [path for path, _ in self.spec_sources],
+                "stl_evaluation_s": sum(r.get("stl_s", 0.0) for r in getattr(self, "tasks", {}).values())}
 
     def document(self) -> dict:
         for v in self.verdicts:
@@ -286,6 +323,8 @@ class VerifyRun:
         if "exploration" in self.bundle_extra:
             bundle["exploration"] = self.bundle_extra["exploration"]
             bundle["traces"].update(self.bundle_extra.get("exploration_traces", {}))
+        if "margins" in self.bundle_extra:
+            bundle["margins"] = self.bundle_extra["margins"]
         write_json(out / "results.json", bundle)
         write_json(out / "campaign.json", {k: self.bundle_extra.get(k) for k in ("fig2_summary", "stable_summary",
                                                                                   "ablation")}
@@ -319,7 +358,8 @@ class VerifyRun:
             return mcaps
         for name, tr in self.traces.items():
             try:
-                p = write_mcap(tr, self.out / f"{name}.mcap", verdicts=doc, urdf_path=urdf)
+                p = write_mcap(tr, self.out / f"{name}.mcap", verdicts=doc, urdf_path=urdf,
+                               extra=mcap_channels(tr, self.user_specs))
                 mcaps[name] = p.name
             except Exception as exc:  # noqa: BLE001
                 self._output_failed(f"{name}.mcap", exc)
@@ -331,6 +371,8 @@ class VerifyRun:
         reason = f"the run stopped: {type(exc).__name__}: {exc}"
         seen = {v.id for v in self.verdicts}
         self.verdicts += [error(r.id, reason) for r in REQUIREMENTS if r.id not in seen]
+        self.verdicts += [error(rid, reason, requirement=req) for rid, req in
+                          stl_verdicts.run_requirements(self.user_specs).items() if rid not in seen]
         try:
             atomic_write_text(self.out / LOG_NAME, traceback.format_exc())
             self.write_verdicts()
@@ -339,25 +381,80 @@ class VerifyRun:
 
 
 def run_verify(out_dir: str | Path, quick: bool = False, jobs: int = 2, seed: int = 20261213,
-               progress: bool = True, junit: str | Path | None = None) -> dict:
+               progress: bool = True, junit: str | Path | None = None, specs=(), executor=None,
+               update_baseline: bool = False) -> dict:
     """Compute every requirement; write the files above; return the verdicts document (its
-    ``exit_code`` is the CLI's). An exception that escapes every guard is re-raised after
-    verdicts.json and verify.log are written."""
+    ``exit_code`` is the CLI's). ``specs``: the user's STL spec files (their requirements become
+    rows of their own; a bad file raises stl.SpecError before anything runs). An exception that
+    escapes every guard is re-raised after verdicts.json and verify.log are written. ``executor``
+    (verification.pipeline.executor) runs every campaign, its results stored under ``OUT/.jobs`` (a
+    re-run reuses them); default: a local pool of ``jobs`` processes storing there. ``update_baseline``:
+    rewrite verification/baselines/<mode>.json from this run first (requirements/baselines.py)."""
+    user_specs, sources = stl_verdicts.read_spec_files(specs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / LOG_NAME).unlink(missing_ok=True)
-    run = VerifyRun(out, quick, jobs, seed, progress)
+    own = executor is None
+    executor = make_executor("local", jobs=jobs, out_dir=out, progress=progress) if own else executor
+    run = VerifyRun(out, quick, jobs, seed, progress, executor)
+    run.user_specs, run.spec_sources = user_specs, sources
     try:
         cfmu = run.timed("fmus", run.fmus)
         run.timed("campaign", run.campaign, cfmu)
         run.timed("task verdicts", run.task_verdicts)
         run.timed("campaign verdicts", run.campaign_verdicts)
         run.timed("analyses", run.analysis_verdicts)
+        run.verdicts += run.timed("baseline", guarded, tuple(baselines.BASELINE_GROUPS), baselines.verify_stage, run,
+                                  update_baseline)
         run.timed("exploration", run.exploration)
+        run.timed("margins", run.margins)
         return run.timed("documents", run.write_all, junit)
     except BaseException as exc:
         run.crashed(exc)
         raise
+    finally:
+        if own:
+            executor.close()
+
+
+def _job_cost(job) -> float:
+    """A closed-loop job's simulated time [s]: the longest go first (a better packing)."""
+    from verification.requirements.figures import DURATIONS
+
+    return job.duration or DURATIONS[job.scenario]
+
+
+# --- the STL requirements ----------------------------------------------------------------------------
+
+def stl_merged(verdicts: list[Verdict], tasks: dict) -> list[Verdict]:
+    """The task verdicts with the STL evaluation authoritative where the suite's specs state the
+    requirement (stl_verdicts.merge); if that raises, those requirements are errors."""
+    try:
+        return stl_verdicts.merge(verdicts, tasks)
+    except Exception as exc:  # noqa: BLE001 - the verdicts carry the error
+        tb = traceback.format_exc()
+        return [error(v.id, f"the STL evaluation raised {type(exc).__name__}: {exc}", {"traceback": tb})
+                if v.id in STL_REQUIREMENTS else v for v in verdicts]
+
+
+def stl_user_verdicts(user_specs: list, tasks: dict, evidence: dict) -> list[Verdict]:
+    """The user's requirements (--spec), from the STL results of the task runs."""
+    try:
+        return stl_verdicts.spec_verdicts(user_specs, tasks, evidence)
+    except Exception as exc:  # noqa: BLE001
+        return [error(rid, f"the STL evaluation raised {type(exc).__name__}: {exc}", requirement=req)
+                for rid, req in stl_verdicts.run_requirements(user_specs).items()]
+
+
+def mcap_channels(trace, user_specs: list) -> dict:
+    """The MCAP channels besides write_mcap's own (docs/mcap-schema.md): /qp/solution and
+    /plant/clips (what the suite's specs read), /robustness/<spec id> (the running robustness of
+    every spec, the suite's and the user's, that applies to the run)."""
+    from reports.mcap_trace import monitor_channels
+
+    from verification.requirements import stl
+
+    return {**monitor_channels(trace), **stl.robustness_channels(list(SUITE_SPECS) + list(user_specs), trace)}
 
 
 # --- verdict builders for the analyses -----------------------------------------------------------
@@ -372,16 +469,15 @@ def _reduced(rid: str, res, summary: str) -> Verdict:
                    {"measured": d["measured"]})
 
 
-def reduced_loop_verdicts(rng, quick: bool, jobs: int, task1_trace=None) -> list[Verdict]:
-    from concurrent.futures import ProcessPoolExecutor
-
-    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
-    kw = {"map_fn": pool.map} if pool is not None else {}
+def reduced_loop_verdicts(rng, quick: bool, jobs: int, task1_trace=None, executor=None) -> list[Verdict]:
+    """The reduced-loop checks, their cases run on ``executor`` (default: a local pool of ``jobs``)."""
+    own = executor is None
+    executor = make_executor("local", jobs=jobs) if own else executor
     try:
-        return _reduced_loop_run(rng, quick, kw, task1_trace)
+        return _reduced_loop_run(rng, quick, {"map_fn": executor.mapper("reduced-loop checks")}, task1_trace)
     finally:
-        if pool is not None:
-            pool.shutdown()
+        if own:
+            executor.close()
 
 
 def _l1_reduced(rng, quick, kw) -> Verdict:
@@ -452,12 +548,14 @@ def oracle_verdict(n: int, seed: int, model_urdf=None) -> Verdict:
     from verification.robot.description import urdf_path
 
     res = plant_oracle(urdf_path(), n, seed, model_urdf)
-    worst_q = max(res["max_abs_difference"], key=res["max_abs_difference"].get)
-    measured = (f"largest difference over {n} random states {res['worst']:.3g} ({worst_q}; tolerance "
-                f"{res['tolerance']:g})")
+    tol = res.get("tolerances") or dict.fromkeys(res["max_abs_difference"], res["tolerance"])
+    diff = res["max_abs_difference"]
+    worst_q = max(diff, key=lambda k: diff[k] / tol[k])
+    measured = (f"largest difference over {n} random states {res['worst']:.3g} (tolerance {res['tolerance']:g}); "
+                f"worst relative to its tolerance: {worst_q} {diff[worst_q]:.3g} (tolerance {tol[worst_q]:g})")
     return Verdict("PLANT-ORACLE", "pass" if res["passed"] else "fail", measured, res["worst"],
-                   [(k, v, res["tolerance"]) for k, v in res["max_abs_difference"].items() if v > res["tolerance"]],
-                   sum(v > res["tolerance"] for v in res["max_abs_difference"].values()), [], res)
+                   [(k, v, tol[k]) for k, v in diff.items() if v > tol[k]],
+                   sum(v > tol[k] for k, v in diff.items()), [], res)
 
 
 def fig2_bundle(results: list[dict], summary: dict | None) -> dict:
@@ -492,7 +590,7 @@ def stable_bundle(stable: dict) -> dict:
                        "margin_label": "max rotation error [rad]"},
         "momentum_based": {"c2": stable["c2"], "stable": [bool(c["stable"]) for c in stable["momentum_based"]],
                            "margin": [c["rot_error_max"] for c in stable["momentum_based"]],
-                           "margin_label": "max rotation error [rad]"},
+                           "margin_label": "max rotation error [rad]"} if stable["momentum_based"] else None,
         "paper": stable["paper_ranges"],
     }
 

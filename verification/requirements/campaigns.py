@@ -30,6 +30,9 @@ PAPER_BASELINE, FF_BASELINE, HOLD = "momentum-based", "momentum-based+ff", "hold
 #: the paper's two controllers: Fig. 2 claims every one of their runs stable (our baseline variant's
 #: stability is reported, not required)
 PAPER_CONTROLLERS = ("task-based", PAPER_BASELINE)
+#: the controller FIG2 and STABLE-RANGE judge: jetcub's task-based law, or a controller FMU under
+#: test in its place (``jetcub verify --controller-fmu``: its label, against the same baselines)
+SUBJECT = "task-based"
 
 
 def _group(results: list[dict], group: str) -> tuple[list[dict], list[dict]]:
@@ -41,19 +44,21 @@ def _errors_text(bad: list[dict]) -> str:
     return "; ".join(f"{r['key']}: {r['error']}" for r in bad[:3]) + (f" (+{len(bad) - 3} more)" if len(bad) > 3 else "")
 
 
-def fig2_summary(results: list[dict]) -> dict:
-    """Per controller label (FIG2_CONTROLLERS) the mean and variance of the rotation-error norm over
-    its runs at every (thinned) sample, the hold-R_d(0) line, and per 5 s window the means."""
+def fig2_summary(results: list[dict], subject: str = SUBJECT) -> dict:
+    """Per controller label (FIG2_CONTROLLERS, with ``subject`` in the task-based law's place) the
+    mean and variance of the rotation-error norm over its runs at every (thinned) sample, the
+    hold-R_d(0) line, and per 5 s window the means."""
     runs, bad = _group(results, "fig2")
-    paper = [r for r in runs if r["controller"] in PAPER_CONTROLLERS]
+    labels = (subject,) + tuple(k for k in FIG2_CONTROLLERS if k != SUBJECT)
+    paper = [r for r in runs if r["controller"] in (subject, PAPER_BASELINE)]
     out = {"n_runs": len(paper), "n_runs_all": len(runs), "errors": [{"key": r["key"], "error": r["error"]} for r in bad],
            "unstable": [r["key"] for r in paper if not r["stable"]],
            "unstable_strict": [r["key"] for r in paper if not r["stable_strict"]],
            "unstable_ff": [r["key"] for r in runs if r["controller"] == FF_BASELINE and not r["stable"]],
            "first_tumble_ff": [r["first_tumble_t"] for r in runs if r["controller"] == FF_BASELINE
                                and r.get("first_tumble_t") is not None],
-           "controllers": {}, "windows": []}
-    for label in FIG2_CONTROLLERS:
+           "controllers": {}, "windows": [], "subject": subject}
+    for label in labels:
         rs = [r for r in runs if r["controller"] == label]
         if not rs:
             continue
@@ -63,9 +68,9 @@ def fig2_summary(results: list[dict]) -> dict:
         out["controllers"][label] = {"t": rs[0]["t"][:n], "mean": np.nanmean(E, axis=0).tolist(),
                                      "var": np.nanvar(E, axis=0).tolist(), "gains": [r["gains"] for r in rs],
                                      "stable": [r["stable"] for r in rs], "n": len(rs)}
-    if len(out["controllers"]) == len(FIG2_CONTROLLERS):
+    if len(out["controllers"]) == len(labels):
         n = min(len(c["mean"]) for c in out["controllers"].values())
-        t = np.asarray(out["controllers"]["task-based"]["t"][:n], dtype=float)
+        t = np.asarray(out["controllers"][subject]["t"][:n], dtype=float)
         hold = hold_still_error(t)
         out["hold"] = {"t": t.tolist(), "error": hold.tolist()}
         series = {label: np.asarray(c["mean"][:n]) for label, c in out["controllers"].items()}
@@ -77,7 +82,7 @@ def fig2_summary(results: list[dict]) -> dict:
                                    "means": {k: float(np.mean(v[m])) if m.any() else math.nan for k, v in series.items()}})
             w0 += FIG2_WINDOW
         out["variance"] = {k: float(np.nanmean(c["var"][:n])) for k, c in out["controllers"].items()}
-        out["variance_statement_reproduced"] = bool(out["variance"]["task-based"] > out["variance"][PAPER_BASELINE])
+        out["variance_statement_reproduced"] = bool(out["variance"][subject] > out["variance"][PAPER_BASELINE])
     return out
 
 
@@ -93,20 +98,22 @@ def check_fig2(fig2: dict) -> Verdict:
     the task-based controller must then beat too, and whose runs must then all be stable).
     Otherwise: fail, with the windows that break it."""
     rid = "FIG2-COMPARISON"
+    sub = fig2.get("subject", SUBJECT)
+    labels = (sub,) + tuple(k for k in FIG2_CONTROLLERS if k != SUBJECT)
     if fig2["errors"]:
         return error(rid, f"{len(fig2['errors'])} chirp run(s) raised: {_errors_text(fig2['errors'])}", fig2)
-    if len(fig2["controllers"]) != len(FIG2_CONTROLLERS) or not fig2["windows"]:
-        return error(rid, f"chirp runs missing: have {sorted(fig2['controllers'])}, need {sorted(FIG2_CONTROLLERS)}")
+    if len(fig2["controllers"]) != len(labels) or not fig2["windows"]:
+        return error(rid, f"chirp runs missing: have {sorted(fig2['controllers'])}, need {sorted(labels)}")
     W = fig2["windows"]
-    tb_vs_mb = _lower(W, "task-based", PAPER_BASELINE)
-    tb_vs_ff = _lower(W, "task-based", FF_BASELINE)
+    tb_vs_mb = _lower(W, sub, PAPER_BASELINE)
+    tb_vs_ff = _lower(W, sub, FF_BASELINE)
     mb_vs_hold = _lower(W, PAPER_BASELINE, HOLD)
     ff_vs_hold = _lower(W, FF_BASELINE, HOLD)
     n_runs, unstable, strict, ff_bad = fig2["n_runs"], fig2["unstable"], fig2["unstable_strict"], fig2["unstable_ff"]
     meaningful = all(mb_vs_hold) or (all(ff_vs_hold) and all(tb_vs_ff) and not ff_bad)
     ok = not unstable and all(tb_vs_mb) and meaningful
     nw = len(W)
-    per = {k: fig2["controllers"][k]["n"] for k in FIG2_CONTROLLERS}
+    per = {k: fig2["controllers"][k]["n"] for k in labels}
 
     def rng(key):
         v = [w["means"][key] for w in W]
@@ -116,19 +123,22 @@ def check_fig2(fig2: dict) -> Verdict:
     n_ff = per[FF_BASELINE]
     tumble = (f", {len(ff_bad)} of its {n_ff} runs tumble (first at t = {min(fig2['first_tumble_ff']):.1f} s)"
               if ff_bad and fig2["first_tumble_ff"] else (f", {len(ff_bad)} of its {n_ff} runs unstable" if ff_bad else ""))
-    measured = (f"{n_runs - len(unstable)}/{n_runs} runs of the paper's two controllers stable (< 90°; "
-                f"{n_runs - len(strict)}/{n_runs} under a 20° bound); window means: task-based {rng('task-based')}, paper's baseline {rng(PAPER_BASELINE)}, "
-                f"baseline with angular feed-forward {rng(FF_BASELINE)}, holding R_d(0) {rng(HOLD)}; task-based lower "
+    who = "the paper's two controllers" if sub == SUBJECT else f"{sub} and the paper's baseline"
+    runs_per = (f"{per[sub]} runs per controller" if per[sub] == per[PAPER_BASELINE] else
+                f"{per[sub]} run(s) of {sub}, {per[PAPER_BASELINE]} per baseline")
+    measured = (f"{n_runs - len(unstable)}/{n_runs} runs of {who} stable (< 90°; "
+                f"{n_runs - len(strict)}/{n_runs} under a 20° bound); window means: {sub} {rng(sub)}, paper's baseline {rng(PAPER_BASELINE)}, "
+                f"baseline with angular feed-forward {rng(FF_BASELINE)}, holding R_d(0) {rng(HOLD)}; {sub} lower "
                 f"than the paper's baseline in {sum(tb_vs_mb)}/{nw} windows and than the feed-forward baseline in "
                 f"{sum(tb_vs_ff)}/{nw}; the paper's baseline below holding R_d(0) in {sum(mb_vs_hold)}/{nw}, the "
-                f"feed-forward baseline in {sum(ff_vs_hold)}/{nw}{tumble}. Variance over the runs (time mean): task-based "
-                f"{var['task-based']:.2g}, paper's baseline {var[PAPER_BASELINE]:.2g} rad² — the paper's \"variance "
+                f"feed-forward baseline in {sum(ff_vs_hold)}/{nw}{tumble}. Variance over the runs (time mean): {sub} "
+                f"{var[sub]:.2g}, paper's baseline {var[PAPER_BASELINE]:.2g} rad² — the paper's \"variance "
                 f"wider for the task-based controller\" is {'' if fig2['variance_statement_reproduced'] else 'not '}"
-                f"reproduced ({per['task-based']} runs per controller)")
+                f"reproduced ({runs_per})")
     if not meaningful:
-        measured += (". The comparison proves nothing: no baseline that the task-based controller beats tracks "
-                     "better than holding still in every window")
-    viol = [(w["t0"], w["means"]["task-based"], w["means"][PAPER_BASELINE]) for w, ok_ in zip(W, tb_vs_mb) if not ok_]
+        measured += (f". The comparison proves nothing: no baseline that {'the task-based controller' if sub == SUBJECT else sub} "
+                     "beats tracks better than holding still in every window")
+    viol = [(w["t0"], w["means"][sub], w["means"][PAPER_BASELINE]) for w, ok_ in zip(W, tb_vs_mb) if not ok_]
     viol += [(w["t0"], w["means"][PAPER_BASELINE], w["means"][HOLD]) for w, ok_ in zip(W, mb_vs_hold) if not ok_]
     viol += [(k, "unstable", "stable") for k in unstable]
     return Verdict(rid, "pass" if ok else "fail", measured, float(sum(tb_vs_mb)) / nw, viol, len(viol),
@@ -136,11 +146,12 @@ def check_fig2(fig2: dict) -> Verdict:
                                       "variance": var, "meaningful": meaningful})
 
 
-def stable_summary(results: list[dict]) -> dict:
-    """STABLE-RANGE: the stable flag of every grid point and which points inside and outside the
-    paper's ranges (inclusive here) are stable."""
+def stable_summary(results: list[dict], subject: str = SUBJECT) -> dict:
+    """STABLE-RANGE: the stable flag of every grid point (``subject``'s c0 x c1 grid: the task-based
+    law's, or a controller FMU's in its place) and which points inside and outside the paper's
+    ranges (inclusive here) are stable."""
     runs, bad = _group(results, "stable")
-    tb = [r for r in runs if r["controller"] == "task-based"]
+    tb = [r for r in runs if r["controller"] == subject]
     mb = [r for r in runs if r["controller"] == "momentum-based"]
     c0s = sorted({r["gains"]["c0"] for r in tb})
     c1s = sorted({r["gains"]["c1"] for r in tb})
@@ -163,7 +174,7 @@ def stable_summary(results: list[dict]) -> dict:
             "stable_outside_paper_ranges": [r["key"] for r in runs if not inside(r) and r["stable"]],
             "unstable_outside_paper_ranges": [r["key"] for r in runs if not inside(r) and not r["stable"]],
             "duration_s": max((r["duration_s"] for r in runs), default=0.0),
-            "errors": [{"key": r["key"], "error": r["error"]} for r in bad],
+            "errors": [{"key": r["key"], "error": r["error"]} for r in bad], "subject": subject,
             "stable_definition": f"full length, no divergence, no QP failure, rotation error < "
                                  f"{math.degrees(STABLE_ROT_MAX):g} deg, CoM error < 1 m"}
 
@@ -175,19 +186,20 @@ def check_stable(stable: dict) -> Verdict:
     if stable["n_inside"] == 0:
         return error(rid, "no grid point inside the paper's ranges was flown")
     bad = stable["unstable_inside_paper_ranges"]
+    sub = stable.get("subject", SUBJECT)
     tb = [c for row in stable["task_based"] for c in row if c is not None]
     n_tb, n_mb = sum(c["stable"] for c in tb), sum(c["stable"] for c in stable["momentum_based"])
-    lo_tb = [c for c in stable["stable_outside_paper_ranges"] if c.startswith("task-based/")]
+    lo_tb = [c for c in stable["stable_outside_paper_ranges"] if c.startswith(f"{sub}/")]
     lo_mb = [c for c in stable["stable_outside_paper_ranges"] if c.startswith("momentum-based/")]
     c0min = min(stable["c0"], default=None)
     c2min = min(stable["c2"], default=None)
     below = []
-    if c0min is not None and f"task-based/{c0min:g}/{min(stable['c1']):g}" in lo_tb:
+    if c0min is not None and f"{sub}/{c0min:g}/{min(stable['c1']):g}" in lo_tb:
         below.append(f"c0 = c1 = {c0min:g}")
     if c2min is not None and f"momentum-based/{c2min:g}" in lo_mb:
         below.append(f"c2 = {c2min:g}")
-    measured = (f"{stable['duration_s']:g} s chirp: task-based {n_tb}/{len(tb)} grid points stable, momentum-based "
-                f"{n_mb}/{len(stable['momentum_based'])}; unstable inside the paper's ranges: {', '.join(bad) or 'none'}; "
+    mb_text = f", momentum-based {n_mb}/{len(stable['momentum_based'])}" if stable["momentum_based"] else ""
+    measured = (f"{stable['duration_s']:g} s chirp: {sub} {n_tb}/{len(tb)} grid points stable{mb_text}; unstable inside the paper's ranges: {', '.join(bad) or 'none'}; "
                 f"stable outside them: {len(lo_tb) + len(lo_mb)} points; unstable outside: "
                 f"{', '.join(stable['unstable_outside_paper_ranges']) or 'none'}")
     if below:

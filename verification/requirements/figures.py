@@ -38,7 +38,9 @@ ATTITUDE_SETTLE = RAMP_DURATION  # [s]
 TASK2_RECOVERY = 5.0  # [s]
 TASK2_RECOVERY_START = MANOEUVRE_START + MANOEUVRE_DURATION + TASK2_RECOVERY  # [s] = 12 s
 MAX_VIOLATIONS = 20  # violations listed per figure (the count is always complete)
-STATUSES = ("pass", "fail", "error")
+#: n/a: the figure reads a row the controller under test does not output (a foreign controller FMU
+#: without that optional output: Trace meta['absent_rows'] names it)
+STATUSES = ("pass", "fail", "error", "n/a")
 
 
 @dataclass
@@ -125,6 +127,17 @@ def _rows(trace, *names) -> list[str]:
     return [n for n in names if n not in trace.rows]
 
 
+def absent_reason(trace, missing) -> str | None:
+    """Why the rows ``missing`` are not in the Trace, when every one of them is absent because the
+    controller under test does not output it (meta['absent_rows']: row -> its FMU outputs): a
+    sentence naming the outputs (status n/a); None otherwise (a missing row is then an error)."""
+    absent = trace.meta.get("absent_rows") or {}
+    if not missing or any(r not in absent for r in missing):
+        return None
+    outputs = list(dict.fromkeys(absent[r] for r in missing))
+    return f"the controller FMU has no outputs {', '.join(outputs)} (Trace rows {', '.join(missing)})"
+
+
 def _input_figures(trace) -> list[Figure]:
     """INPUT-U1, INPUT-U2 (the QP's solution before any clip against the paper's bounds (7b) plus
     OSQP's tolerance), INPUT-CLIP (the applied command = the QP's solution, up to that tolerance)
@@ -135,10 +148,13 @@ def _input_figures(trace) -> list[Figure]:
     specs = (("INPUT-U1", "u1", U1_MAX, "N/s", "|u1| of the QP's solution <= 100 N/s + OSQP's tolerance (7b)"),
              ("INPUT-U2", "u2", U2_MAX, "rad/s", "|u2| of the QP's solution <= 45 deg/s + OSQP's tolerance (7b)"))
     if need:
-        reason = f"the Trace has no rows {need} (the QP's solution before the clip)"
+        na = absent_reason(trace, need)
+        reason = na or f"the Trace has no rows {need} (the QP's solution before the clip)"
         out += [error_figure(fid, st, b, unit, reason) for fid, _, b, unit, st in specs]
         out += [error_figure("INPUT-CLIP", "applied command = the QP's solution", 0.0, "steps", reason),
                 error_figure("INPUT-SAFE", "no safe input", 0.0, "steps", reason)]
+        for f in out if na else ():
+            f.status = "n/a"
         return out
     solved = np.asarray(trace["qp_status"]) == 0
     clip_bad = np.zeros(len(t), dtype=bool)
@@ -179,6 +195,11 @@ def _thrust_figures(trace) -> list[Figure]:
     tol = np.asarray(trace["u1_qp_tol"], dtype=float) * h if "u1_qp_tol" in trace.rows else np.zeros_like(T)
     tol = np.nan_to_num(tol, nan=0.0)
     T_cmd = T + u1 * h
+    if "T_cmd" in trace.rows:  # an imperfect loop: the plant's commanded thrust and the command it applied, against
+        # the actual thrust's bounds in force at the end of each hold (reduced after a jet fault)
+        T_cmd = np.asarray(trace["T_cmd"], dtype=float) + np.asarray(trace["u1_applied"], dtype=float) * h
+        T_max, T_min = (np.concatenate([b[1:], b[-1:]]) for b in (np.asarray(trace[k], dtype=float)
+                                                                   for k in ("T_hi", "T_lo")))
     out = []
     for fid, over, statement in (
             ("THRUST-MAX", T_cmd - T_max, "commanded thrust T_k + u1·Δt <= T_max of the plant's jet (+ QP tolerance)"),
@@ -203,10 +224,15 @@ def _thrust_figures(trace) -> list[Figure]:
         else 0.0
     # the counters are cumulative: a row is a violation where a counter first exceeds the tolerance
     bad = (thrust_clip > tol_run) | (joint_clip > u2_tol) | (rate > 0)
+    actual = np.zeros(len(t))  # an imperfect loop: the actual thrust's rate-limit and bound clips (jet model, fault)
+    if "plant_thrust_bound_clips" in trace.rows:
+        actual = (np.asarray(trace["plant_thrust_bound_clips"]).sum(axis=1)
+                  + np.asarray(trace["plant_thrust_rate_limits"]).sum(axis=1)).astype(float)
+        bad = bad | (actual > 0)
     first = bad & ~np.concatenate([[False], bad[:-1]])
     v, _ = _violations(t, thrust_clip, first, tol_run)
     n_events = int(np.asarray(trace["plant_thrust_clips"])[-1].sum() + np.asarray(trace["plant_joint_clips"])[-1].sum()
-                   + rate[-1])
+                   + rate[-1] + actual[-1])
     out.append(Figure("PLANT-CLIP", statement + f" ({n_events} clip events in all, largest thrust clip "
                       f"{thrust_clip[-1]:.3g} N, joint {joint_clip[-1]:.3g} rad/s, rate limit {int(rate[-1])} steps)",
                       float(thrust_clip[-1]), tol_run, "N", v, int(bad[-1])))
@@ -224,9 +250,15 @@ def run_health(trace) -> list[Figure]:
         finite &= np.all(np.isfinite(x), axis=1)
     v, n = _violations(t, (~finite).astype(float), ~finite, 0.0)
     out.append(Figure("NO-NAN", "state and inputs finite at every control step", float(n), 0.0, "steps", v, n))
-    qp = np.asarray(trace["qp_status"])
-    v, n = _violations(t, qp.astype(float), qp != 0, 0.0)
-    out.append(Figure("QP-OK", "the QP solved at every control step", float(n), 0.0, "steps", v, n))
+    if "qp_status" in trace.rows:
+        qp = np.asarray(trace["qp_status"])
+        v, n = _violations(t, qp.astype(float), qp != 0, 0.0)
+        out.append(Figure("QP-OK", "the QP solved at every control step", float(n), 0.0, "steps", v, n))
+    else:
+        na = absent_reason(trace, ["qp_status"])
+        out.append(error_figure("QP-OK", "the QP solved at every control step", 0.0, "steps",
+                                na or "the Trace has no row qp_status"))
+        out[-1].status = "n/a" if na else "error"
     div = meta.get("diverged")
     planned = meta.get("duration_s", float(t[-1]))
     reached = float(t[-1]) if len(t) else 0.0

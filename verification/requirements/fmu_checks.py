@@ -174,3 +174,144 @@ def verdicts(out: Path, quick: bool, info: dict) -> list:
 
 def controller_fmu_path(out: Path) -> Path:
     return Path(out) / "fmus" / "JetcubController.fmu"
+
+
+# --- FMU-STATE: fmi2GetFMUstate / fmi2SetFMUstate / fmi2(De)SerializeFMUstate -------------------------
+
+#: FMU-STATE: steps flown before the state is saved, and steps compared after it (quick, full)
+STATE_STEPS = {True: (50, 50), False: (100, 100)}
+
+
+def _output_row(u1, u2, d):
+    """Every output of one controller FMU step as one vector: u1, u2 and every diagnostic but the
+    wall time of the OSQP call (NOT_DETERMINISTIC)."""
+    import dataclasses
+
+    import numpy as np
+
+    parts = [np.asarray(u1, dtype=float).ravel(), np.asarray(u2, dtype=float).ravel()]
+    for f in dataclasses.fields(d):
+        v = getattr(d, f.name)
+        if f.name in NOT_DETERMINISTIC or isinstance(v, str):
+            continue
+        parts.append(np.asarray(v, dtype=float).ravel())
+    return np.concatenate(parts)
+
+
+def _state_content(blob: bytes) -> dict:
+    """What our controller FMU's serialized state says it carries (empty for another format)."""
+    import json
+
+    try:
+        doc = json.loads(blob.decode("utf-8"))
+        cs = doc["slave"]["controller_state"]
+    except (ValueError, KeyError, TypeError, UnicodeDecodeError):
+        return {}
+
+    def arr(v):
+        return v.get("array") if isinstance(v, dict) else v
+
+    lin = arr(cs.get("I_lin")) or []
+    return {"I_lin_norm": float(sum(x * x for x in lin) ** 0.5), "steps": cs.get("steps"),
+            "warm_start_x": len(arr(cs.get("qp_x")) or []), "warm_start_y": len(arr(cs.get("qp_y")) or []),
+            "warm_start_rho": cs.get("qp_rho"), "I0_saved": cs.get("G_B_I0") is not None,
+            "qp_history": len(doc["slave"].get("qp_history", []))}
+
+
+def state_rollback(controller_fmu, urdf, quick: bool = True) -> dict:
+    """Task 1 flown with the controller FMU and the in-process plant for k0 + n steps, recording the
+    plant state fed to every step; the FMU state saved (and serialized) at step k0. Then: restore
+    it in the same instance and step the same n steps again with the same inputs; and deserialize
+    it into a fresh instance and do the same. Returns the three output blocks (n rows each: every
+    output of the step, ``_output_row``) and the serialized state's content."""
+    import numpy as np
+
+    from controller.params import ControllerParams
+    from controller.references import make_reference
+    from verification.loops.closed_loop import loop_setup
+    from verification.loops.cosim import ControllerFmu
+
+    k0, n = STATE_STEPS[bool(quick)]
+    ref = make_reference("task1")
+    params = ControllerParams()
+    setup = loop_setup(urdf, ref, params, (k0 + n) * params.period, record_links=False)
+    plant, h = setup.plant, setup.params.period
+    states, first = [], []
+    with ControllerFmu(controller_fmu, setup.model, setup.params, ref) as ctrl:
+        for k in range(k0 + n):
+            ps = plant.state()
+            states.append(ps)
+            if k == k0:
+                saved = ctrl.get_state()
+                blob = ctrl.serialize(saved)
+            u1, u2, d = ctrl.step(k * h, ps)
+            if k >= k0:
+                first.append(_output_row(u1, u2, d))
+            plant.advance(u1, u2, setup.n_sub)
+        ctrl.set_state(saved)
+        again = [_output_row(*ctrl.step(k * h, states[k])) for k in range(k0, k0 + n)]
+        ctrl.free_state(saved)
+    with ControllerFmu(controller_fmu, setup.model, setup.params, ref, instance_name="restored") as fresh_ctrl:
+        fresh_ctrl.set_state(fresh_ctrl.deserialize(blob))
+        fresh = [_output_row(*fresh_ctrl.step(k * h, states[k])) for k in range(k0, k0 + n)]
+    return {"k0": k0, "n": n, "first": np.array(first), "again": np.array(again), "fresh": np.array(fresh),
+            "content": _state_content(blob), "period_s": h}
+
+
+def _first_difference(a, b) -> tuple[int, int, float] | None:
+    """(step, output index, |difference|) of the first element where ``a`` and ``b`` differ (NaN
+    equal to NaN), or None when they are identical bit for bit."""
+    import numpy as np
+
+    same = (a == b) | (np.isnan(a) & np.isnan(b))
+    if same.all():
+        return None
+    i, j = (int(x) for x in np.argwhere(~same)[0])
+    return i, j, float(abs(a[i, j] - b[i, j]))
+
+
+def state_verdict(out: Path, quick: bool, urdf=None):
+    """FMU-STATE: save, step, restore, step reproduces the run bit for bit — in the same instance
+    and in a fresh one from the serialized state — and the state carries the integral (4a) and the
+    QP warm start. A missing controller FMU is an error."""
+    import numpy as np
+
+    from verification.requirements.registry import Verdict, error
+    from verification.robot.description import urdf_path
+
+    cfmu = controller_fmu_path(out)
+    if not cfmu.is_file():
+        return error("FMU-STATE", f"no controller FMU at {cfmu}")
+    r = state_rollback(cfmu, urdf or urdf_path(), quick)
+    k0, n, t = r["k0"], r["n"], r["period_s"]
+    viol, parts = [], []
+    for what, block in (("restored in the same instance", r["again"]), ("deserialized into a fresh instance",
+                                                                         r["fresh"])):
+        diff = _first_difference(r["first"], block)
+        if diff is None:
+            parts.append(f"{what}: bit-identical")
+        else:
+            i, j, d = diff
+            n_diff = int(np.sum(np.any(~((r["first"] == block) | (np.isnan(r["first"]) & np.isnan(block))), axis=1)))
+            parts.append(f"{what}: differs from step {k0 + i} (t = {(k0 + i) * t:.2f} s, output {j}, by {d:.3g}) on "
+                         f"{n_diff} of {n} steps")
+            viol.append((what, (k0 + i) * t, d, 0.0))
+    c = r["content"]
+    carried = []
+    if c:
+        missing = [name for name, ok in (("the integral I_lin (4a)", c["I_lin_norm"] > 0),
+                                         ("the QP warm start", c["warm_start_x"] > 0 and c["warm_start_y"] > 0
+                                          and c["warm_start_rho"] is not None),
+                                         ("I_0", c["I0_saved"])) if not ok]
+        carried = [f"|I_lin| = {c['I_lin_norm']:.3g} kg m",
+                   (f"warm start x[{c['warm_start_x']}], y[{c['warm_start_y']}], rho = {c['warm_start_rho']}"),
+                   f"{c['qp_history']} QPs of solver history"]
+        for m in missing:
+            viol.append(("state content", k0 * t, m, "carried"))
+        if missing:
+            parts.append("the saved state lacks " + ", ".join(missing))
+    measured = (f"saved at step {k0} of Task 1 (t = {k0 * t:g} s), {n} steps compared (every output but the "
+                f"OSQP wall time): " + "; ".join(parts) + (f"; the state carries {', '.join(carried)}" if carried else ""))
+    worst = max((v[2] for v in viol if isinstance(v[2], float)), default=0.0)
+    return Verdict("FMU-STATE", "pass" if not viol else "fail", measured, worst, viol, len(viol),
+                   [str(cfmu.relative_to(out))], {"k0": k0, "steps": n, "content": c})

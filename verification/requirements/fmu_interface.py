@@ -8,6 +8,12 @@ against the DART plant (docs/fmu-interface.md is the prose of this module: keep 
   UnitDefinitions by SI base exponents, factor 1, offset 0).
 - :data:`OPTIONAL_INPUTS`: the rotation-matrix orientation input ``I_R_B_*``, used when the FMU
   also declares the parameter ``orientation_input`` (values ``"quaternion"`` / ``"matrix"``).
+- :data:`REFERENCE_INPUTS`: the scenario reference of each control step (CoM position, velocity,
+  acceleration and jerk in I; R_d as a quaternion; omega_d and its two derivatives in the desired
+  body frame d: controller.references.RefSample). All or nothing. An FMU with them is fed the
+  suite's reference and flies every scenario; an FMU without them needs the String parameter
+  ``reference`` naming one of :data:`BUILT_IN_REFERENCES` (its start value is checked), which the
+  suite sets to each scenario.
 - :data:`OPTIONAL_OUTPUTS`: diagnostics, grouped by the Trace row (reports.trace.Trace) they
   fill; :data:`ROW_OUTPUTS` maps a row to its FMU variables (row ``"u1_qp"`` <- outputs
   ``qp_u1_<jet>``). A row without its outputs is missing from the run; the requirements that
@@ -19,8 +25,9 @@ against the DART plant (docs/fmu-interface.md is the prose of this module: keep 
   ``stepSize`` and/or the parameter ``period`` (start value); both, when present, must be 0.01 s.
 
 ``check_interface(fmu, joint_names, jet_names)`` lists every problem (empty = conforming);
-``available_optional(fmu)`` says which optional rows the FMU fills; ``not_applicable(fmu)``
-which requirements cannot be judged for it and why; ``fmu_provenance(fmu)`` identifies the file.
+``available_optional(fmu)`` says which optional rows the FMU fills; ``has_reference_inputs(fmu)``
+whether the suite feeds it the reference; ``not_applicable(fmu)`` which requirements cannot be
+judged for it and why; ``fmu_provenance(fmu)`` identifies the file.
 """
 
 from __future__ import annotations
@@ -29,6 +36,10 @@ import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
+
+from controller.references import REFERENCES
+
+from verification.loops.imperfections import AXES
 
 REAL, INTEGER, BOOLEAN, STRING = "Real", "Integer", "Boolean", "String"
 INPUT, OUTPUT, PARAMETER = "input", "output", "parameter"
@@ -47,8 +58,12 @@ UNITS: dict[str, dict[str, int]] = {
     "1": {}, "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1},
     "N": {"kg": 1, "m": 1, "s": -2}, "N/s": {"kg": 1, "m": 1, "s": -3}, "N.m": {"kg": 1, "m": 2, "s": -2},
     "N.m/s": {"kg": 1, "m": 2, "s": -3}, "kg.m2": {"kg": 1, "m": 2}, "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
-    "s": {"s": 1}, "1/s": {"s": -1}, "1/s2": {"s": -2},
+    "s": {"s": 1}, "1/s": {"s": -1}, "1/s2": {"s": -2}, "m/s2": {"m": 1, "s": -2}, "m/s3": {"m": 1, "s": -3},
+    "rad/s2": {"rad": 1, "s": -2}, "rad/s3": {"rad": 1, "s": -3},
 }
+#: the scenarios the suite flies, i.e. the values a controller FMU's parameter ``reference`` may name
+#: (controller.references; the shipped controller has all of them built in)
+BUILT_IN_REFERENCES: tuple[str, ...] = tuple(REFERENCES)
 _BASE = ("kg", "m", "rad", "s", "A", "K", "mol", "cd")  # the order units are written in
 
 _INPUT_VARIABILITY = ("continuous", "discrete")
@@ -122,6 +137,20 @@ OPTIONAL_INPUTS: tuple[Spec, ...] = (
     _i("I_R_B", MAT3, "1", "base rotation matrix I_R_B, element (row, column); used when orientation_input = "
        "'matrix' (exact: no quaternion round trip)"),
 )
+#: the scenario reference at t_k, set before every fmi2DoStep(t_k, h) (controller.references.RefSample
+#: at min(t_k, duration); all or nothing). Frames: I inertial; d the desired base frame (orientation I_R_d)
+REFERENCE_INPUTS: tuple[Spec, ...] = (
+    _i("I_p_G_d", XYZ, "m", "desired CoM position I_p_G^d (RefSample.I_p_G), inertial frame I"),
+    _i("I_v_G_d", XYZ, "m/s", "its velocity (RefSample.I_v_G), inertial frame I"),
+    _i("I_a_G_d", XYZ, "m/s2", "its acceleration (RefSample.I_a_G), inertial frame I"),
+    _i("I_j_G_d", XYZ, "m/s3", "its jerk (RefSample.I_j_G), inertial frame I"),
+    _i("I_q_d", QUAT, "1", "desired base orientation I_R_d (RefSample.I_R_d) as a unit quaternion (x, y, z, w); "
+       "the suite sends w >= 0"),
+    _i("d_omega_d", XYZ, "rad/s", "desired angular velocity omega_d, R_d^T dR_d/dt = S(omega_d) (RefSample.d_omega_d), "
+       "desired body frame d"),
+    _i("d_omega_d_dot", XYZ, "rad/s2", "its time derivative (RefSample.d_omega_d_dot), desired body frame d"),
+    _i("d_omega_d_ddot", XYZ, "rad/s3", "its second time derivative (RefSample.d_omega_d_ddot), desired body frame d"),
+)
 #: every controller FMU's outputs: the command the plant holds over [t_k, t_k + h)
 REQUIRED_OUTPUTS: tuple[Spec, ...] = (
     Spec("u1", JETS, REAL, OUTPUT, "N/s", "thrust-rate command dT*/dt of each jet (the plant clips |u1| to the "
@@ -130,8 +159,8 @@ REQUIRED_OUTPUTS: tuple[Spec, ...] = (
          "inside their limits)", rows=("u2",), group="command"),
 )
 
-_REF_FALLBACK = ("the suite's own copy of the scenario (controller.references) with the reference parameters it "
-                 "set")
+_REF_FALLBACK = ("always the suite's own reference (controller.references, with the reference parameters it "
+                 "set), never these outputs")
 
 
 def _o(prefix, labels, type_, unit, description, rows, group, fallback=""):
@@ -199,9 +228,10 @@ OPTIONAL_OUTPUTS: tuple[Spec, ...] = (
     _o("inertia_drift", (), REAL, "kg.m2", "|^{G[B]}I - ^{G[B]}I_0|_F", ("inertia_drift",), "inertia"),
     # the momentum-based law
     _o("Vm", (), REAL, None, "momentum-based Lyapunov function V_m (NaN for the task-based law)", ("Vm",), "momentum"),
-    # tracking, as the controller sees it
+    # tracking, as the controller sees it (the suite's row com_error is always the plant's: DART's CoM
+    # minus the suite's reference)
     _o("I_p_G_error", XYZ, REAL, "m", "CoM error I_p_G - I_p_G^d of the controller's own model, inertial frame I",
-       ("com_error",), "tracking", fallback="I_p_G - I_p_G_ref from the plant's CoM (DART) and the reference"),
+       ("com_error_controller",), "tracking"),
     # the reference the step used (an FMU with its own built-in scenarios)
     _o("ref_I_p_G", XYZ, REAL, "m", "reference CoM position, inertial frame I", ("I_p_G_ref",), "reference",
        _REF_FALLBACK),
@@ -223,6 +253,7 @@ for _spec in OPTIONAL_OUTPUTS:
     GROUPS[_spec.group] = GROUPS.get(_spec.group, ()) + _spec.rows
 #: rows the master fills from the plant itself (any FMU)
 PLANT_ROWS = ("t", "I_p_B", "I_R_B", "I_v_B", "I_omega_B", "s", "ds", "T", "I_p_G", "I_v_G", "rpy", "jet_p", "jet_l",
+              "com_error", "rot_error",
               "plant_thrust_clips", "plant_thrust_clip_max", "plant_joint_clips", "plant_joint_clip_max",
               "plant_rate_saturations", "link_p", "link_q", "omega_d_dot")
 
@@ -235,8 +266,8 @@ def _p(prefix, labels, type_, unit, description, values=()):
 #: before fmi2EnterInitializationMode.
 PARAMETERS: tuple[Spec, ...] = (
     _p("period", (), REAL, "s", "control period = the only communication step size (start value 0.01)"),
-    _p("reference", (), STRING, None, "the scenario to fly (built-in reference of the FMU)",
-       ("hover", "task1", "task2", "task3", "chirp")),
+    _p("reference", (), STRING, None, "the scenario to fly (built-in reference of the FMU); set only for an FMU "
+       "without the reference inputs, whose start value must name one of them", BUILT_IN_REFERENCES),
     _p("ref_I_p_G0", XYZ, REAL, "m", "reference CoM position at t = 0, inertial frame I"),
     _p("ref_default_rpy0", (), BOOLEAN, None, "true: the scenario's default start attitude; false: ref_rpy0_*"),
     _p("ref_rpy0", RPY, REAL, "rad", "start attitude, scenario ZYX angles: I_R_d = Rz(pi) Rz(yaw) Ry(pitch) Rx(roll)"),
@@ -262,9 +293,12 @@ class Need:
     ``rows``: Trace rows it reads that only optional outputs fill (missing: n/a); ``uses``: rows
     it reads when the FMU fills them (else the master's fallback, or judged without them);
     ``parameters``: parameters its runs need (missing: n/a); ``sets``: parameters the suite sets
-    for its runs when the FMU has them; ``scenarios``: the values of ``reference`` its runs fly
-    (an FMU that rejects one makes the requirement n/a at run time); ``foreign``: False when the
-    requirement is about jetcub's own controller (n/a for any other FMU); ``note``: in words."""
+    for its runs when the FMU has them; ``scenarios``: the scenarios its runs fly — the FMU needs
+    the reference inputs or the parameter ``reference`` (else n/a; an FMU that rejects the
+    scenario it is given makes the requirement n/a at run time); ``foreign``: False when the
+    requirement is about jetcub's own (shipped) control law (n/a for any other FMU: a white-box
+    check of the law, not of the FMU); ``note``: in words; ``about``: what such a requirement is
+    about (the n/a reason's first words)."""
 
     rows: tuple[str, ...] = ()
     uses: tuple[str, ...] = ()
@@ -273,30 +307,31 @@ class Need:
     scenarios: tuple[str, ...] = ()
     foreign: bool = True
     note: str = ""
+    about: str = "a white-box check of jetcub's shipped control law"
 
 
 #: Trace rows of Lemma 1 in the closed loop (verification.lemma1.sampled.ROWS without the time)
 L1_ROWS = ("V", "V_plus", "V3", "V3_plus", "Vdot_closed", "Vdot_closed_plus", "skv", "G_B_h_w", "G_B_I0",
            "eq15_residual", "eq15_residual_plus", "eq20_residual_w", "eq20_residual_w_held", "qp_status")
 _TASKS = ("task1", "task2", "task3")
-#: what the suite sets for a scenario run, when the FMU has it
-SCENARIO_SETS = ("ref_I_p_G0", "ref_default_rpy0", "ref_rpy0", "orientation_input", "s_r", "posture_schedule")
+#: what the suite sets for a scenario run, when the FMU has it (``reference`` and the ref_* start
+#: parameters only for an FMU without the reference inputs)
+SCENARIO_SETS = ("period", "reference", "ref_I_p_G0", "ref_default_rpy0", "ref_rpy0", "orientation_input", "s_r",
+                 "posture_schedule")
 
 
 def _task(rows=(), uses=(), parameters=(), sets=(), scenarios=_TASKS, note=""):
-    return Need(rows, uses, ("reference",) + tuple(parameters), SCENARIO_SETS + tuple(sets), scenarios, True, note)
+    return Need(rows, uses, tuple(parameters), SCENARIO_SETS + tuple(sets), scenarios, True, note)
 
 
 #: requirement id -> what it needs (every requirement of verification.requirements.registry.REQUIREMENTS)
 REQUIREMENT_NEEDS: dict[str, Need] = {
     "FMU-VALID": Need(note="fmpy validate_fmu and fmutool -check on the FMU file (any FMU)"),
     "FMU-EQUIVALENT": Need(foreign=False, note="compares the FMU in the loop with jetcub's in-process controller"),
-    "TASK1-COM": _task(uses=("com_error", "I_p_G_ref"), scenarios=("task1",), note="CoM error of the run"),
-    "TASK2-COM": _task(uses=("com_error", "I_p_G_ref"), scenarios=("task2",),
-                       note="CoM error of the run (trimmed start posture)"),
-    "TASK3-COM": _task(uses=("com_error", "I_p_G_ref"), scenarios=("task3",),
-                       note="CoM error of the run (trimmed start posture)"),
-    "TASK-ATTITUDE": _task(uses=("rpy_ref", "I_R_d", "rot_error"), note="attitude error against the reference"),
+    "TASK1-COM": _task(scenarios=("task1",), note="CoM error of the run: the plant's CoM minus the suite's reference"),
+    "TASK2-COM": _task(scenarios=("task2",), note="CoM error of the run (trimmed start posture)"),
+    "TASK3-COM": _task(scenarios=("task3",), note="CoM error of the run (trimmed start posture)"),
+    "TASK-ATTITUDE": _task(note="the plant's attitude against the suite's reference"),
     "INPUT-BOUNDS": _task(rows=("u1_qp", "u2_qp", "u1_qp_tol", "u2_qp_tol", "qp_status"),
                           note="the QP's solution before any clip, its tolerance and status"),
     "THRUST-LIMITS": _task(uses=("u1_qp_tol", "u2_qp_tol", "qp_status"),
@@ -316,17 +351,31 @@ REQUIREMENT_NEEDS: dict[str, Need] = {
     "L1-LOCAL": Need(foreign=False, note="the reduced loop of the paper's law, no FMU"),
     "EQ18A-INERTIA": Need(foreign=False, note="the reduced loop of the paper's law, no FMU"),
     "LINEAR-ANALYSIS": Need(foreign=False, note="the linearised attitude loop of the paper's law, no FMU"),
-    "FIG2-COMPARISON": Need(parameters=("reference", "kind", "c0", "c1", "c2", "momentum_angular_ff"),
-                            scenarios=("chirp",), foreign=False,
-                            note="compares jetcub's task-based and momentum-based laws"),
-    "STABLE-RANGE": Need(parameters=("reference", "kind", "c0", "c1", "c2"), scenarios=("chirp",), foreign=False,
-                         note="the paper's gain ranges of its two laws"),
+    "FIG2-COMPARISON": Need(sets=SCENARIO_SETS + ("c0", "c1"), scenarios=("chirp",),
+                            note="the chirp runs of the FMU (in the task-based law's place; with the random c0, c1 "
+                                 "draws when it has them, else one run) against the suite's momentum-based "
+                                 "baselines and holding R_d(0)"),
+    "STABLE-RANGE": Need(parameters=("c0", "c1"), sets=SCENARIO_SETS, scenarios=("chirp",),
+                         note="the FMU flown over the c0 x c1 grid around the paper's range (its c0, c1 set)"),
     "PAPER-AS-PRINTED-TASK1": Need(foreign=False, note="jetcub's controller with its options as printed"),
     "PAPER-AS-PRINTED-TASK2": Need(foreign=False, note="jetcub's controller with its options as printed"),
     "PAPER-AS-PRINTED-TASK3": Need(foreign=False, note="jetcub's controller with its options as printed"),
     "ABLATION": Need(foreign=False, note="jetcub's controller with one option at a time as printed"),
-    "PLANT-ORACLE": Need(note="DART vs pinocchio, no controller"),
+    "PLANT-ORACLE": Need(note="the suite's plant: DART vs pinocchio, no controller (judged for any FMU)"),
+    "FMU-STATE": Need(foreign=False, about="a check of jetcub's shipped controller FMU",
+                      note="its saved state holds the integral (4a), I_0 and the QP warm start"),
+    "REFERENCES": Need(scenarios=_TASKS + ("chirp",), note="the reference rows of the runs: the suite's own references "
+                       "(never the FMU's self-report), against the paper's printed values"),
 }
+for _rid in ("BASELINE-TASKS", "BASELINE-LEMMA1", "BASELINE-CAMPAIGNS", "BASELINE-ANALYSES"):
+    REQUIREMENT_NEEDS[_rid] = Need(foreign=False, about="a back-to-back comparison with the reviewed run of jetcub's "
+                                   "own controller", note="verification/baselines")
+#: the robustness rows (verification.loops.imperfections.AXES, MARGIN-COMBINED, FAULT-FLAMEOUT): sweeps of
+#: jetcub's own controllers under the plant's and the interface's imperfections, in process
+_SWEEP = "a robustness sweep of jetcub's own controllers"
+for _rid in [a.rid for a in AXES] + ["MARGIN-COMBINED", "FAULT-FLAMEOUT"]:
+    REQUIREMENT_NEEDS[_rid] = Need(foreign=False, about=_SWEEP, note="imperfect loops flown in process; the "
+                                   "controller-FMU master flies the perfect loop only")
 
 
 # --- reading a model description ------------------------------------------------------------------
@@ -483,12 +532,61 @@ def check_interface(fmu_path, joint_names, jet_names) -> list[str]:
                         "('quaternion' or 'matrix'): the suite cannot tell which orientation input the FMU reads")
     if "orientation_input" in variables and not has_R:
         problems.append("parameter orientation_input is declared without the inputs I_R_B_{11..33}")
+    problems += _reference_problems(variables, definitions)
     for spec in OPTIONAL_OUTPUTS:
         problems += _spec_problems(spec, variables, definitions, spec.names(J, K), False, "optional")[0]
     for spec in PARAMETERS:
         problems += _spec_problems(spec, variables, definitions, spec.names(J, K), False, "optional")[0]
     problems += _step_problems(md, variables, definitions)
     return problems
+
+
+def _reference_state(variables: dict, definitions: dict) -> tuple[list[str], bool, list[str]]:
+    """(problems of the reference input blocks, every block complete and right, the blocks present)."""
+    problems, complete, present = [], True, []
+    for spec in REFERENCE_INPUTS:
+        names = spec.names()
+        probs, ok = _spec_problems(spec, variables, definitions, names, False, "reference")
+        problems += probs
+        complete &= ok
+        if any(n in variables for n in names):
+            present.append(spec.pattern)
+    return problems, complete, present
+
+
+def _reference_problems(variables: dict, definitions: dict) -> list[str]:
+    """The scenario: the reference inputs (all or nothing), else the parameter 'reference' whose start
+    value names a built-in reference."""
+    problems, _, present = _reference_state(variables, definitions)
+    if present and len(present) < len(REFERENCE_INPUTS):
+        missing = [s.pattern for s in REFERENCE_INPUTS if s.pattern not in present]
+        problems.append(f"reference inputs are all or nothing: {', '.join(present)} declared, {', '.join(missing)} "
+                        "missing")
+    if present:
+        return problems
+    ref = variables.get("reference")
+    names = ", ".join(BUILT_IN_REFERENCES)
+    if ref is None:
+        problems.append("neither the reference inputs (" + ", ".join(s.pattern for s in REFERENCE_INPUTS)
+                        + f") nor the String parameter 'reference' naming a built-in reference ({names}): the "
+                        "suite cannot give the FMU the scenario to fly")
+    elif ref.type == STRING and ref.causality == PARAMETER:
+        start = getattr(ref, "start", None)
+        if start not in BUILT_IN_REFERENCES:
+            problems.append(f"parameter reference has start value {start!r}; without the reference inputs it must "
+                            f"name a built-in reference ({names}), which the suite sets to each scenario")
+    return problems
+
+
+def has_reference_inputs(fmu_path) -> bool:
+    """The FMU declares every reference input (:data:`REFERENCE_INPUTS`) as the contract says: the
+    suite feeds it the scenario reference at every step (else it sets the parameter ``reference``)."""
+    md, problems = _read(fmu_path)
+    if md is None:
+        raise ValueError(f"has_reference_inputs: {'; '.join(problems)}")
+    variables = {v.name: v for v in md.modelVariables}
+    definitions = {u.name: u for u in (md.unitDefinitions or [])}
+    return _reference_state(variables, definitions)[1]
 
 
 def _names_from_inputs(variables: dict) -> tuple[list[str], list[str]]:
@@ -537,21 +635,29 @@ def not_applicable(fmu_path, foreign: bool = True, joint_names=None, jet_names=N
     if md is None:
         raise ValueError(f"not_applicable: {'; '.join(problems)}")
     variables = {v.name: v for v in md.modelVariables}
+    definitions = {u.name: u for u in (md.unitDefinitions or [])}
     available = available_optional(fmu_path, joint_names, jet_names)
+    scenario_input = _reference_state(variables, definitions)[1] or (
+        "reference" in variables and variables["reference"].causality == PARAMETER)
     out = {}
+    from verification.requirements.registry import REQUIREMENTS
+
+    for rid in [r.id for r in REQUIREMENTS if r.id not in REQUIREMENT_NEEDS]:  # a gap (tests flag it)
+        out[rid] = "the controller-FMU contract does not say what this requirement needs: not judged for an FMU"
     for rid, need in REQUIREMENT_NEEDS.items():
         if not need.foreign and foreign:
-            out[rid] = f"about jetcub's own controller ({need.note}); not applicable to another controller FMU"
+            out[rid] = f"{need.about} ({need.note}), not of the controller FMU under test"
             continue
         missing = missing_outputs(available, need.rows)
         params = [p for p in need.parameters if p not in variables or variables[p].causality != PARAMETER]
         reasons = []
+        if need.scenarios and not scenario_input:
+            reasons.append(f"the FMU has neither the reference inputs nor the parameter reference (the suite cannot "
+                           f"give it the scenario {'/'.join(need.scenarios)})")
         if missing:
             reasons.append(f"the FMU has no outputs {', '.join(missing)}")
         if params:
-            why = (f" (the suite cannot select the scenario {'/'.join(need.scenarios)})" if "reference" in params
-                   else "")
-            reasons.append(f"the FMU has no parameter{'s' if len(params) > 1 else ''} {', '.join(params)}{why}")
+            reasons.append(f"the FMU has no parameter{'s' if len(params) > 1 else ''} {', '.join(params)}")
         if reasons:
             out[rid] = "; ".join(reasons)
     return out

@@ -1,6 +1,13 @@
 """PLANT-ORACLE as a verdict: DART (plant/) and pinocchio (controller/model.py) are independent
 engines; at random states they must agree on CoM, CoM velocity, centroidal momentum, jet frames,
-A(q) and the mass matrix (the same comparisons as tests/controller/test_model_oracle_dart.py)."""
+A(q) and the mass matrix (the same comparisons as tests/controller/test_model_oracle_dart.py) —
+and on what the jets and gravity DO: the momentum rate of one DART physics step from rest, taken
+through the plant's own stepping code (JetPlant.advance: jet forces where and along what it
+applies them, its gravity, its time step), equals eq. (2) with the controller model's A(q) and
+m g e3. From rest the step's error is O(dt²): measured ≤ 4.2e-9 N with a 1 µs step over 20 random
+states (2e-4 N at 1 ms, 2e-8 N at 10 µs), so RATE_TOL = 1e-6 N leaves a 240x margin while a wrong
+gravity (0.13 N for 9.80665 vs 9.81 m/s²), a thrust applied 5 cm off its frame (~6 N m) or a
+mismatched time step (half of |ḣ|) exceed it by 1e5 or more."""
 
 from __future__ import annotations
 
@@ -8,9 +15,14 @@ import numpy as np
 import pinocchio as pin
 
 from controller.model import RobotModel
-from plant.dart_plant import JetPlant
+from plant.dart_plant import JetPlant, PlantConfig
 
+from verification.requirements.registry import ORACLE_RATE_TOL as RATE_TOL
 from verification.requirements.registry import ORACLE_TOL as TOL
+
+#: the physics step of the momentum-rate comparison [s] (its tolerance RATE_TOL: module docstring)
+RATE_DT = 1e-6
+RATE_NAME = "momentum rate of one DART step at rest vs A T − m g e3 [N, N m]"
 
 
 def _random_rotation(rng: np.random.Generator) -> np.ndarray:
@@ -26,6 +38,7 @@ def plant_oracle(urdf, n_states: int, seed: int, model_urdf=None) -> dict:
         raise ValueError(f"plant_oracle: n_states = {n_states!r}; expected >= 1")
     rng = np.random.default_rng(seed)
     plant, model = JetPlant(urdf), RobotModel(urdf if model_urdf is None else model_urdf)
+    fine = JetPlant(urdf, PlantConfig(dt=RATE_DT))
     T = np.array([60.0, 75.0, 120.0, 130.0])
     pdata = model.model.createData()
     worst: dict[str, float] = {}
@@ -64,5 +77,15 @@ def plant_oracle(urdf, n_states: int, seed: int, model_urdf=None) -> dict:
             ("mass matrix", Tm.T @ M_pin @ Tm, M_dart),
         ]:
             worst[name] = max(worst.get(name, 0.0), float(np.max(np.abs(np.asarray(a) - np.asarray(b)))))
-    return {"n_states": n_states, "seed": seed, "tolerance": TOL, "max_abs_difference": worst,
-            "worst": max(worst.values()), "passed": max(worst.values()) <= TOL}
+        # (2) through the plant's stepping: one step from rest with the jets at T and joints held
+        fine.reset(I_p_B=st["I_p_B"], I_R_B=R, s=st["s"], T=T)
+        h0 = fine.centroidal_momentum()
+        fine.advance(np.zeros(model.m), np.zeros(model.n), 1)
+        rate = (fine.centroidal_momentum() - h0) / RATE_DT
+        k0 = model.evaluate(st["I_p_B"], R, st["s"], None, T)
+        worst[RATE_NAME] = max(worst.get(RATE_NAME, 0.0),
+                               float(np.max(np.abs(rate - (k0.A @ T - model.gravity_wrench())))))
+    tolerances = {name: (RATE_TOL if name == RATE_NAME else TOL) for name in worst}
+    return {"n_states": n_states, "seed": seed, "tolerance": TOL, "tolerances": tolerances, "max_abs_difference": worst,
+            "worst": max(v for k, v in worst.items() if k != RATE_NAME), "worst_rate": worst[RATE_NAME],
+            "passed": all(v <= tolerances[k] for k, v in worst.items())}

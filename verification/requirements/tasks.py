@@ -19,7 +19,7 @@ from controller.paper import SV_JW_MEAN, U1_MAX, U2_MAX
 
 from verification.lemma1 import sampled as lemma1_loop
 from verification.requirements.registry import MAX_LISTED, RANK_TOL, SV3_MIN, Verdict, error, status_of_parts
-from verification.requirements.figures import ATTITUDE_RMS, TASK2_RECOVERY_START
+from verification.requirements.figures import ATTITUDE_RMS, TASK2_RECOVERY_START, absent_reason
 
 TASKS = ("task1", "task2", "task3")
 #: ours: a jet "sits at" T_min / T_max within this band [N]; a joint at a limit within this of the
@@ -119,6 +119,9 @@ def check_input_bounds(tasks: dict, evidence: dict) -> Verdict:
     figs, err = _health(tasks, evidence, rid, ("INPUT-U1", "INPUT-U2", "INPUT-CLIP", "INPUT-SAFE"))
     if err:
         return err
+    if all(f["status"] == "n/a" for _, f in figs):  # a controller FMU without the QP's outputs
+        na = figs[0][1]["reason"]
+        return Verdict(rid, "n/a", f"not applicable: {na}", reason=na)
     by = {(n, f["id"]): f for n, f in figs}
 
     def worst(fid):
@@ -144,14 +147,17 @@ def check_thrust_limits(tasks: dict, evidence: dict) -> Verdict:
     figs, err = _health(tasks, evidence, rid, ids)
     if err:
         return err
-    bad = [f"{n} {f['id']}" for n, f in figs if f["status"] != "pass"]
+    bad = [f"{n} {f['id']}" for n, f in figs if f["status"] not in ("pass", "n/a")]
+    na = sorted({f["id"] for _, f in figs if f["status"] == "n/a"})
     by = {(n, f["id"]): f for n, f in figs}
     over = max(by[(n, "THRUST-MAX")]["measured"] for n in TASKS)
     under = max(by[(n, "THRUST-MIN")]["measured"] for n in TASKS)
     clip = max(by[(n, "PLANT-CLIP")]["measured"] for n in TASKS)
     measured = (f"commanded thrust at most {over:+.3g} N beyond T_max and {under:+.3g} N beyond T_min "
                 f"(negative: inside); largest plant clip {clip:.3g} N; "
-                + ("every health figure met" if not bad else "not met: " + ", ".join(bad)))
+                + ("every health figure met" if not bad else "not met: " + ", ".join(bad))
+                + (f"; not applicable: {', '.join(na)} ({next(f['reason'] for _, f in figs if f['status'] == 'n/a')})"
+                   if na else ""))
     errs = [e for n, f in figs for e in _fig_errors([f], n)]
     viol = [(n, f["id"], *v) for n, f in figs for v in f["violations"]]
     return Verdict(rid, status_of_parts(rid, [f["status"] for _, f in figs]), measured, max(over, under),
@@ -164,6 +170,9 @@ def _need(traces: dict, rid: str, rows: tuple[str, ...]) -> Verdict | None:
         return error(rid, "no task trace")
     for name, tr in traces.items():
         miss = [r for r in rows if r not in tr.rows]
+        na = absent_reason(tr, miss)
+        if na:  # the controller FMU under test does not output them: not applicable, not an error
+            return Verdict(rid, "n/a", f"not applicable: {na}", reason=na)
         if miss:
             return error(rid, f"the {name} Trace has no rows {miss}")
         if len(tr["t"]) == 0:

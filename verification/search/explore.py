@@ -1,4 +1,4 @@
-"""Property-based exploration (hypothesis, the ``explore`` use of issue 5, Sec. 2–3).
+"""Property-based exploration (hypothesis).
 
 :func:`run_explore` runs two properties with many examples and hypothesis ``target()`` steering
 the search towards the worst cases:
@@ -23,19 +23,27 @@ run depend on its seed only.
 Commands are written with this interpreter's absolute path and absolute file paths. Reproduce one
 case (bit for bit: the case JSON stores every float exactly)::
 
-    python -m verification.search.explore replay <out_dir>/cases.jsonl --line N
+    python -m verification.cli explore replay <out_dir>/cases.jsonl --line N   # = jetcub explore replay ...
 
-Run: ``python -m verification.search.explore run --examples N --out DIR [--seed S] [--horizon H] [--no-database]``.
+Split searches (verification.search.split): each property's budget is divided among shards
+(default ceil(n / SHARD_EXAMPLES)), independent hypothesis searches seeded with
+``split.shard_seed(seed, property, i)``, each with its own example database
+(``<out_dir>/hypothesis-db/<property>-<i>``); :func:`run_explore` runs them through ``map_fn``
+(in this process by default, an executor's ``mapper`` on a pool or a Dask cluster) and merges
+them in order: the cases, their line numbers and the worst cases do not depend on where they ran.
+
+Run: ``jetcub explore [--examples N] [--out DIR] [--seed S] [--horizon H] [--property P]
+[--no-database] [--shards K] [--executor local|dask ...]``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import shlex
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -44,9 +52,12 @@ from verification.lemma1.reduced_loop import ReducedCase, l1_margins, l1_violati
 # the bounds of RANK-A-BBAR (σ_6/σ_1 of [A B̄]) and SV-JW (σ_3 of J̄_ω^s): one home, the registry
 from verification.requirements.registry import RANK_TOL as RANK_RATIO_MIN
 from verification.requirements.registry import SV3_MIN as SV_JW_MIN
-from verification.robot.description import atomic_write_text
+from reports.atomic import atomic_write_text
+from verification.search.split import MapFn, check_shards, serial_map, shard_seed, shard_sizes
 
 PROPERTIES = ("L1-REDUCED", "RANK")
+#: examples per shard (per property) when the caller does not choose the split
+SHARD_EXAMPLES = 25
 
 #: per property: measure key -> (requirement probed, target description, "max" | "min"); the
 #: report's worst cases (:func:`worst_cases`) are the extreme case of each
@@ -135,107 +146,182 @@ def _state_json(state: dict) -> dict:
 
 
 def _command(path: Path, line: int) -> str:
-    return python_command("-m", "verification.search.explore", "replay", Path(path).resolve(), "--line", line)
+    return python_command("-m", "verification.cli", "explore", "replay", Path(path).resolve(), "--line", line)
 
 
-def run_explore(n_examples: int, out_dir, seed: int | None = 0, horizon: float = 2.0,
-                properties=PROPERTIES, database: bool = True) -> dict:
-    """Explore ``properties`` with ``n_examples`` hypothesis examples each; write
-    ``cases.jsonl`` and ``summary.json`` under ``out_dir`` and return the summary (JSON-able).
+@dataclass(frozen=True)
+class ExploreShard:
+    """One independent search of one property: ``n_examples`` hypothesis examples seeded with
+    ``seed`` (``index`` of ``n_shards``), reduced-loop ``horizon`` [s], example ``database``
+    directory (None: none)."""
 
-    ``seed`` fixes hypothesis' random choices (None: hypothesis' own randomness); with
-    ``database`` the example database under ``out_dir`` is replayed first, so a second run also
-    revisits the failures and targets of the first; without it a run depends on the seed only."""
+    prop: str
+    index: int
+    n_shards: int
+    seed: int | None
+    n_examples: int
+    horizon: float = 2.0
+    database: str | None = None
+
+    @property
+    def group(self) -> str:  # the executor's progress lines name a job "<group> <key>"
+        return "explore"
+
+    @property
+    def key(self) -> str:
+        return f"{self.prop} search {self.index + 1}/{self.n_shards} ({self.n_examples} examples)"
+
+
+def plan_explore(n_examples: int, seed: int | None = 0, horizon: float = 2.0, properties=PROPERTIES,
+                 database: str | Path | None = None, shards: int | None = None) -> list[ExploreShard]:
+    """The shards of an exploration: for each property, ``n_examples`` split over ``shards``
+    searches (default from the budget); ``database``: the directory under which each shard keeps
+    its own example database (None: no database)."""
+    if not isinstance(n_examples, int) or isinstance(n_examples, bool) or n_examples < 1:
+        raise ValueError(f"run_explore: n_examples = {n_examples!r}; expected >= 1")
+    unknown = [p for p in properties if p not in PROPERTIES]
+    if unknown or not properties:
+        raise ValueError(f"--property {', '.join(unknown) or '(none)'}; expected some of {', '.join(PROPERTIES)}")
+    if not (math.isfinite(horizon) and horizon > 0):
+        raise ValueError(f"--horizon = {horizon!r}; expected a positive number of seconds")
+    k = check_shards(shards, n_examples, SHARD_EXAMPLES)
+    out = []
+    for prop in properties:
+        for i, n in enumerate(shard_sizes(n_examples, k)):
+            db = None if database is None else str(Path(database).resolve() / f"{prop}-{i}")
+            out.append(ExploreShard(prop, i, k, shard_seed(seed, PROPERTIES.index(prop), i), n, float(horizon), db))
+    return out
+
+
+def explore_shard(shard: ExploreShard) -> dict:
+    """Run one shard's search in this process (no files but its example database): ``{"prop",
+    "index", "records": [{"case", "measures", "score"}...] in the order tried, "result": {falsified,
+    status, error}, "seconds"}``."""
     from hypothesis import HealthCheck, Phase, given, settings, target
     from hypothesis import seed as hseed
     from hypothesis.database import DirectoryBasedExampleDatabase
 
-    from verification.search.strategies import flight_states, reduced_cases
+    from verification.search.strategies import flight_states, process_independent_draws, reduced_cases
 
-    if n_examples < 1:
-        raise ValueError(f"run_explore: n_examples = {n_examples!r}; expected >= 1")
-    out = Path(out_dir).resolve()
-    out.mkdir(parents=True, exist_ok=True)
-    cases_path = out / "cases.jsonl"
-    cases_path.write_text("")
-    db = DirectoryBasedExampleDatabase(str(out / "hypothesis-db")) if database else None
-    cfg = settings(max_examples=n_examples, deadline=None, database=db, print_blob=True, derandomize=False,
+    t0 = time.perf_counter()
+    db = DirectoryBasedExampleDatabase(shard.database) if shard.database else None
+    cfg = settings(max_examples=shard.n_examples, deadline=None, database=db, print_blob=True, derandomize=False,
                    phases=[Phase.explicit, Phase.reuse, Phase.generate, Phase.target, Phase.shrink],
                    suppress_health_check=list(HealthCheck))
-    line = [0]
-    worst: dict = {}
-    by_target: dict = {p: {} for p in properties}
-    counts: dict = {p: 0 for p in properties}
-
-    def record(prop: str, case_json: dict, measures: dict, score: float) -> None:
-        line[0] += 1
-        rec = dict(property=prop, index=line[0], case=case_json, measures=measures, passed=measures["passed"],
-                   score=score, command=_command(cases_path, line[0]))
-        if prop == "L1-REDUCED":
-            rec["horizon_s"] = horizon
-        with cases_path.open("a") as f:
-            f.write(json.dumps(rec) + "\n")
-        counts[prop] += 1
-        if prop not in worst or score > worst[prop]["score"]:
-            worst[prop] = rec
-        for key, (_, _, sense) in TARGETS[prop].items():
-            v, best = measures[key], by_target[prop].get(key)
-            if not isinstance(v, (int, float)) or not math.isfinite(v):
-                continue
-            if best is None or (v > best["value"] if sense == "max" else v < best["value"]):
-                by_target[prop][key] = dict(index=rec["index"], value=v, case=case_json, command=rec["command"])
+    records: list[dict] = []
 
     def decorate(fn):
-        return hseed(seed)(fn) if seed is not None else fn
+        return hseed(shard.seed)(fn) if shard.seed is not None else fn
 
-    run_args = ["-m", "verification.search.explore", "run", "--examples", n_examples, "--out", out,
-                "--seed", seed, "--horizon", repr(horizon)] + [a for p in properties for a in ("--property", p)]
-    if not database:
-        run_args.append("--no-database")
-    summary = dict(n_examples=n_examples, seed=seed, horizon_s=horizon, cases=str(cases_path), database=database,
-                   command=python_command(*run_args) if seed is not None else None, properties={})
-    I_ref = robot_inertia()
-    t0 = time.time()
-    if "L1-REDUCED" in properties:
+    if shard.prop == "L1-REDUCED":
         @cfg
-        @given(reduced_cases(I_ref))
-        def lemma1(case):
-            m = evaluate_lemma1(case, horizon)
+        @given(reduced_cases(robot_inertia()))
+        def test(case):
+            m = evaluate_lemma1(case, shard.horizon)
             # Lemma 1 margin: max V̇/V (resolved samples) — V̇ ≤ 0 holds iff it is ≤ 0
             target(m["vdot_over_V"], label="max Vdot/V")
             target(m["vdot_ratio"], label="max Vdot/max(1,V)")
             target(math.log10(m["eq22_23"] + 1e-300), label="log10 |Vdot22-Vdot23| rel")
-            record("L1-REDUCED", case.to_dict(), m, m["vdot_over_V"])
+            records.append(dict(case=case.to_dict(), measures=m, score=m["vdot_over_V"]))
             assert m["passed"], m["first_violation"]
-
-        summary["properties"]["L1-REDUCED"] = _run(decorate(lemma1))
-    if "RANK" in properties:
+    else:
         model, _ = _controller()
 
         @cfg
         @given(flight_states(model))
-        def rank(state):
+        def test(state):
             m = evaluate_rank(state)
             target(-m["ratio"], label="-sigma6/sigma1 [A Bbar]")
             target(-m["sv3"], label="-sigma3(Jbar_w_s)")
-            record("RANK", _state_json(state), m, -min(m["ratio"] / RANK_RATIO_MIN, m["sv3"] / SV_JW_MIN))
+            records.append(dict(case=_state_json(state), measures=m,
+                                score=-min(m["ratio"] / RANK_RATIO_MIN, m["sv3"] / SV_JW_MIN)))
             assert m["passed"], m
 
-        summary["properties"]["RANK"] = _run(decorate(rank))
-    for prop, info in summary["properties"].items():
-        info["n_tried"] = counts[prop]
-        if counts[prop] == 0 and info["status"] == "pass":  # nothing was tried: nothing was shown
+    with process_independent_draws():
+        result = _run(decorate(test))
+    return dict(prop=shard.prop, index=shard.index, seed=shard.seed, records=records, result=result,
+                seconds=time.perf_counter() - t0)
+
+
+def merge_explore(out_dir, plan: list[ExploreShard], results: list[dict], n_examples: int, seed) -> dict:
+    """Merge the shards' results (property by property, shards in order), write ``cases.jsonl`` and
+    ``summary.json`` under ``out_dir`` and return the summary."""
+    out = Path(out_dir).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    cases_path = out / "cases.jsonl"
+    properties = tuple(dict.fromkeys(s.prop for s in plan))
+    horizon, database = plan[0].horizon, plan[0].database is not None
+    lines: list[str] = []
+    summary = dict(n_examples=n_examples, seed=seed, horizon_s=horizon, cases=str(cases_path), database=database,
+                   shards=plan[0].n_shards, command=None, properties={})
+    for prop in properties:
+        worst, by_target, n = None, {}, 0
+        statuses, errors = [], []
+        for shard, res in zip(plan, results):
+            if shard.prop != prop:
+                continue
+            statuses.append(res["result"]["status"])
+            if res["result"]["error"]:
+                errors.append(res["result"]["error"])
+            for r in res["records"]:
+                k = len(lines) + 1
+                n += 1
+                rec = dict(property=prop, index=k, case=r["case"], measures=r["measures"], passed=r["measures"]["passed"],
+                           score=r["score"], command=_command(cases_path, k))
+                if prop == "L1-REDUCED":
+                    rec["horizon_s"] = horizon
+                lines.append(json.dumps(rec) + "\n")
+                if worst is None or rec["score"] > worst["score"]:
+                    worst = rec
+                for key, (_, _, sense) in TARGETS[prop].items():
+                    v, best = r["measures"][key], by_target.get(key)
+                    if not isinstance(v, (int, float)) or not math.isfinite(v):
+                        continue
+                    if best is None or (v > best["value"] if sense == "max" else v < best["value"]):
+                        by_target[key] = dict(index=k, value=v, case=r["case"], command=rec["command"])
+        status = "error" if "error" in statuses else ("fail" if "fail" in statuses else "pass")
+        info = dict(falsified=status == "fail", status=status, error=errors[0] if errors else None, n_tried=n)
+        if n == 0 and status == "pass":  # nothing was tried: nothing was shown
             info.update(status="error", error="no example was evaluated")
-        w = worst.get(prop)
-        info["worst"] = None if w is None else dict(index=w["index"], score=w["score"], measures=w["measures"],
-                                                   case=w["case"], command=w["command"])
-        info["worst_by_target"] = by_target[prop]
-    summary["duration_s"] = time.time() - t0
+        info["worst"] = None if worst is None else dict(index=worst["index"], score=worst["score"],
+                                                       measures=worst["measures"], case=worst["case"],
+                                                       command=worst["command"])
+        info["worst_by_target"] = by_target
+        summary["properties"][prop] = info
+    atomic_write_text(cases_path, "".join(lines))
+    if seed is not None:
+        run_args = ["-m", "verification.cli", "explore", "--examples", n_examples, "--out", out, "--seed", seed,
+                    "--horizon", repr(horizon), "--shards", plan[0].n_shards]
+        run_args += [a for p in properties for a in ("--property", p)]
+        if not database:
+            run_args.append("--no-database")
+        summary["command"] = python_command(*run_args)
+    summary["duration_s"] = sum(r.get("seconds", 0.0) for r in results)
     statuses = [p["status"] for p in summary["properties"].values()]
     summary["status"] = "error" if "error" in statuses or not statuses else ("fail" if "fail" in statuses else "pass")
     summary["passed"] = summary["status"] == "pass"
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
     return summary
+
+
+def run_explore(n_examples: int, out_dir, seed: int | None = 0, horizon: float = 2.0,
+                properties=PROPERTIES, database: bool = True, *, map_fn: MapFn | None = None,
+                shards: int | None = None) -> dict:
+    """Explore ``properties`` with ``n_examples`` hypothesis examples each, split into ``shards``
+    searches per property run through ``map_fn`` (default: in this process); write
+    ``cases.jsonl`` and ``summary.json`` under ``out_dir`` and return the summary (JSON-able;
+    ``duration_s`` is the searches' summed time).
+
+    ``seed`` fixes hypothesis' random choices (None: hypothesis' own randomness); with
+    ``database`` each shard's example database under ``out_dir/hypothesis-db`` is replayed first,
+    so a second run also revisits the failures and targets of the first; without it a run depends
+    on the seed (and the split) only."""
+    out = Path(out_dir).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    plan = plan_explore(n_examples, seed, horizon, tuple(properties),
+                        database=out / "hypothesis-db" if database else None, shards=shards)
+    results = (map_fn or serial_map)(explore_shard, plan)
+    return merge_explore(out, plan, results, n_examples, seed)
 
 
 def worst_cases(summary: dict) -> list[dict]:
@@ -284,32 +370,3 @@ def replay(cases_path, line: int) -> dict:
         raise ValueError(f"{cases_path}:{line}: unknown property {rec['property']!r}")
     return dict(property=rec["property"], index=rec["index"], measures=measures,
                 identical_to_recorded=measures == rec["measures"])
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m verification.search.explore", description=__doc__.split("\n")[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    r = sub.add_parser("run", help="explore the properties")
-    r.add_argument("--examples", type=int, default=100)
-    r.add_argument("--out", required=True)
-    r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--horizon", type=float, default=2.0)
-    r.add_argument("--property", action="append", choices=PROPERTIES)
-    r.add_argument("--no-database", action="store_true", help="no example database (the run depends on the seed only)")
-    p = sub.add_parser("replay", help="re-evaluate one recorded case")
-    p.add_argument("cases")
-    p.add_argument("--line", type=int, required=True)
-    a = ap.parse_args(argv)
-    if a.cmd == "run":
-        s = run_explore(a.examples, a.out, a.seed, a.horizon, tuple(a.property or PROPERTIES),
-                        database=not a.no_database)
-        print(json.dumps({k: {kk: vv for kk, vv in v.items() if kk != "worst"} | {"worst_command": (v["worst"] or {}).get("command")}
-                          for k, v in s["properties"].items()}, indent=1))
-        return 1 if any(v["falsified"] for v in s["properties"].values()) else 0
-    out = replay(a.cases, a.line)
-    print(json.dumps(out, indent=1))
-    return 0 if out["measures"]["passed"] else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())

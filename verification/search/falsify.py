@@ -1,7 +1,8 @@
-"""Closed-loop falsification (issue 5, Sec. 3): search for the initial attitude and gains that
+"""Closed-loop falsification: search for the initial attitude and gains that
 bring the flying robot closest to breaking Lemma 1 and the rank conditions.
 
-One case: hover (``make_reference("hover")``, level attitude R_d) flown for ``horizon``
+One case: hover (``make_reference("hover")``, level attitude R_d; or another scenario that starts
+level at the home posture, ``SCENARIOS``) flown for ``horizon``
 seconds by the task-based controller with gains (c0, c1) ∈ [30, 75]², the plant starting at
 rest, rotated by an offset R_off = exp(angle S(axis)) in the inertial frame,
 ``I_R_B(0) = R_off R_d`` with angle ≤ MAX_OFFSET (30°), at the home posture (``s = home``, so
@@ -28,39 +29,59 @@ Recorded too (not targeted): ``bounded`` (no divergence, finite, overshoot <= 5�
 and the largest OSQP iteration count. ``falsify_summary.json`` counts the cases that violate each.
 
 Every case is a line of ``<out>/falsify_cases.jsonl`` (index, inputs, measures, the command
-that replays it); the worst case of each target is saved as a Trace,
-``<out>/falsify_worst_<slug>.npz`` (slug: lemma1, rank, sv3, bounded; the file stem is the trace
-label in the report bundle). :func:`run_falsify` returns the report's ``exploration`` schema
-(reports.bundle.Exploration). :func:`exploration_bundle` runs the reduced-loop exploration
-(verification.search.explore) and this search and writes both as ``<out>/exploration.json``.
+that replays it); the worst case of each target is flown again with every link recorded and saved
+as a Trace, ``<out>/falsify_worst_<slug>.npz`` (slug: lemma1, rank, sv3, bounded, rho-<id>; the
+file stem is the trace label in the report bundle). :func:`run_falsify` returns the report's
+``exploration`` schema (reports.bundle.Exploration). :func:`exploration_bundle` runs the
+reduced-loop exploration (verification.search.explore) and this search and writes both as
+``<out>/exploration.json``.
 
-Found with ``run --examples 60 --seed 0`` (direct loop, 48 s): Lemma 1 margin 1.2e-13 (at zero
+Split searches (verification.search.split): the budget ``n`` (closed-loop runs) is divided among
+``shards`` independent hypothesis searches (default ceil(n / SHARD_CASES)), shard i seeded with
+``split.shard_seed(seed, i)``; they run through ``map_fn`` (in this process by default, an
+executor's ``mapper`` on a pool or a Dask cluster) and merge in shard order, so the cases, their
+line numbers and the worst cases depend on (n, seed, shards) only, not on where they ran.
+
+Falsification on robustness (``stl``, :class:`verification.search.robustness.StlTarget`): the
+targets are then the STL requirements of a spec file (paper.toml or a user's), each case's
+measures carry ρ of each (``measures["stl"][id]``: rho, rho_text, status, the clause and the time
+attaining it) and hypothesis ``target()`` maximises −ρ: the search drives every selected
+requirement towards its violation (ρ < 0). ``engine="psy-taliro"`` runs psy-taliro's dual
+annealing over the same inputs and budget instead (when it is installed; see the README for which
+finds lower ρ).
+
+Found with 60 cases, seed 0, one search (direct loop, 48 s): Lemma 1 margin 1.2e-13 (at zero
 offset: rounding; no increase anywhere else the premises hold, which is in 27 of 60 cases); min
 σ_6/σ_1 = 0.0099 (26.6°), min σ_3 = 0.479 (30°); 17 of 60 runs unbounded — the robot tumbles
 (overshoot up to 153°) from 26.6°–30° offsets; 6 of 60 runs have an OSQP failure (iteration
 limit), one from a 1.8° tilt. A grid over 24 horizontal axes found tumbling from 15° about
 (±1, −1, 0)/√2 too. tests/verification/test_closed_loop_properties.py pins both findings.
 
-Commands (printed into the summaries with absolute paths and this interpreter)::
+Commands (``jetcub`` is the one command line; printed into the summaries with absolute paths and
+this interpreter as ``python -m verification.cli``)::
 
-    python -m verification.search.falsify run --examples N --out DIR [--seed S] [--horizon H] [--fmu F]
-    python -m verification.search.falsify replay DIR/falsify_cases.jsonl --line K   # one case, bit for bit
-    python -m verification.search.falsify bundle --out DIR [--seed S] [--quick]
+    jetcub falsify [--cases N] [--out DIR] [--seed S] [--horizon H] [--fmu F] [--shards K]
+                   [--spec FILE.toml [--requirement ID ...] [--scenario hover|task1|chirp]]
+                   [--executor local|dask] [--scheduler ADDRESS] [--jobs N] ...
+    jetcub falsify replay DIR/falsify_cases.jsonl --line K   # one case, bit for bit
+    jetcub falsify bundle --out DIR [--seed S] [--quick]      # exploration + falsification
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import sys
+import re
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from reports.atomic import atomic_write_text
 from verification.search.explore import RANK_RATIO_MIN, SV_JW_MIN, python_command, read_case_line
-from verification.robot.description import atomic_write_text
+from verification.search.robustness import StlTarget, rho_value, stl_measures, target_score
+from verification.search.split import MapFn, check_shards, serial_map, shard_seed, shard_sizes
 
 #: largest initial attitude offset of the search [rad]
 MAX_OFFSET = math.radians(30.0)
@@ -85,6 +106,12 @@ TARGETS = {
 #: budgets of :func:`exploration_bundle`: (reduced-loop explore examples per property, falsify examples)
 QUICK_BUDGET = (8, 12)
 FULL_BUDGET = (40, 60)
+#: closed-loop runs per shard when the caller does not choose the split (the budget alone decides it)
+SHARD_CASES = 20
+#: scenarios a case can fly: those that start level at the home posture (the offset perturbs that start)
+SCENARIOS = ("hover", "task1", "chirp")
+#: search engines: hypothesis (every target at once) or psy-taliro's dual annealing (one cost: min ρ)
+ENGINES = ("hypothesis", "psy-taliro")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -106,15 +133,17 @@ def _urdf_and_model():
     return _MODEL["urdf"], _MODEL["model"]
 
 
-def case_inputs(axis, angle: float, c0: float, c1: float, horizon: float = 2.0, controller_fmu=None) -> dict:
+def case_inputs(axis, angle: float, c0: float, c1: float, horizon: float = 2.0, controller_fmu=None,
+                reference: str = "hover") -> dict:
     """The JSON-able inputs of one case: offset ``axis`` (unit 3-vector, frame I) and ``angle``
-    [rad], gains c0, c1 [1/s], ``horizon`` [s], loop (``direct`` or ``fmu`` with its path).
+    [rad], gains c0, c1 [1/s], ``horizon`` [s], loop (``direct`` or ``fmu`` with its path), the
+    scenario flown (``reference``, one of SCENARIOS).
     I_0 is frozen at t = 0 (``I0_refreeze`` False, Lemma 1's (15) as printed): at hover the desired
     attitude is at rest, so the default re-freeze would redefine I_0 — and V — at every step and
     leave no control period Lemma 1 can be checked on."""
     return dict(axis=[float(a) for a in np.asarray(axis, dtype=float)], angle_rad=float(angle),
                 angle_deg=math.degrees(float(angle)), c0=float(c0), c1=float(c1), horizon_s=float(horizon),
-                reference="hover", I0_refreeze=False, loop="direct" if controller_fmu is None else "fmu",
+                reference=reference, I0_refreeze=False, loop="direct" if controller_fmu is None else "fmu",
                 controller_fmu=None if controller_fmu is None else str(Path(controller_fmu).resolve()))
 
 
@@ -197,115 +226,329 @@ def closed_loop_measures(trace) -> dict:
     return json.loads(json.dumps(m))  # plain JSON types, exactly as a replay reads them back
 
 
-def evaluate_case(inputs: dict, record_links: bool = True):
-    """(measures, Trace) of one case."""
+def evaluate_case(inputs: dict, record_links: bool = True, stl: StlTarget | None = None):
+    """(measures, Trace) of one case; with ``stl`` the measures carry ρ of its requirements
+    (``measures["stl"]``, :func:`verification.search.robustness.stl_measures`)."""
     trace = run_case(inputs, record_links)
-    return closed_loop_measures(trace), trace
+    m = closed_loop_measures(trace)
+    if stl is not None:
+        m["stl"] = json.loads(json.dumps(stl_measures(stl, trace)))
+    return m, trace
 
 
 # ---------------------------------------------------------------------------------------------
-# The search
+# The search, split into shards
 # ---------------------------------------------------------------------------------------------
 
 
-def _replay_command(cases_path: Path, line: int) -> str:
-    return python_command("-m", "verification.search.falsify", "replay", cases_path, "--line", line)
+@dataclass(frozen=True)
+class FalsifyShard:
+    """One independent search of a falsification: ``n_cases`` closed-loop runs seeded with ``seed``
+    (``index`` of ``n_shards``); the inputs' ranges (``max_offset`` [rad], gains [30, 75]), the
+    scenario and horizon [s], the loop (``controller_fmu``), the targets (``stl``: STL requirements,
+    None: TARGETS) and the ``engine``."""
+
+    index: int
+    n_shards: int
+    seed: int | None
+    n_cases: int
+    horizon: float = 2.0
+    controller_fmu: str | None = None
+    max_offset: float = MAX_OFFSET
+    reference: str = "hover"
+    stl: StlTarget | None = None
+    engine: str = "hypothesis"
+
+    @property
+    def group(self) -> str:  # the executor's progress lines name a job "<group> <key>"
+        return "falsify"
+
+    @property
+    def key(self) -> str:
+        return f"search {self.index + 1}/{self.n_shards} ({self.n_cases} cases)"
 
 
-def _run_command(n_examples: int, out: Path, seed, horizon: float, controller_fmu) -> str:
-    args = ["-m", "verification.search.falsify", "run", "--examples", n_examples, "--out", out, "--horizon", repr(horizon)]
-    args += ["--seed", seed] if seed is not None else ["--no-seed"]
-    if controller_fmu is not None:
-        args += ["--fmu", Path(controller_fmu).resolve()]
-    return python_command(*args)
+def _slug(text: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")
 
 
-def _better(key: str, value, best) -> bool:
+def target_table(stl: StlTarget | None) -> dict:
+    """The targets of a falsification: key -> (property, description, sense, slug, hypothesis label);
+    TARGETS, or ``rho:<id>`` per STL requirement (minimised)."""
+    if stl is None:
+        return TARGETS
+    name = Path(stl.spec).name
+    return {f"rho:{r}": (r, f"closed loop: STL robustness rho of {r} ({name}) (minimised; < 0 violates)", "min",
+                         f"rho-{_slug(r)}", f"-rho {r}") for r in stl.requirements}
+
+
+def measure(m: dict, key: str) -> float | None:
+    """The value of target ``key`` in a case's measures (ρ with ±inf; None: not measured)."""
+    if key.startswith("rho:"):
+        return rho_value(m.get("stl", {}).get(key[4:]))
+    return m[key]
+
+
+def _better(sense: str, value, best) -> bool:
     if value is None:
         return False
     if best is None:
         return True
-    return value > best if TARGETS[key][2] == "max" else value < best
+    return value > best if sense == "max" else value < best
 
 
-def run_falsify(n_examples: int, out_dir, seed: int | None = 0, horizon: float = 2.0, controller_fmu=None,
-                quick: bool = False, max_offset: float = MAX_OFFSET) -> dict:
-    """Search ``n_examples`` hypothesis examples (offset axis, angle ≤ ``max_offset`` [rad], c0,
-    c1) with ``target()`` on each of TARGETS; write ``falsify_cases.jsonl``, the worst cases'
-    Traces and ``falsify_summary.json`` (with counts) under ``out_dir``; return the exploration
-    summary (reports.bundle ``Exploration`` form). ``seed`` (None: hypothesis' own randomness)
-    fixes the search: no example database is used, so a rerun with the same seed gives the same
-    cases. ``quick`` only names the profile (the budget is ``n_examples``)."""
+def plan_falsify(n_cases: int, seed: int | None = 0, horizon: float = 2.0, controller_fmu=None,
+                 max_offset: float = MAX_OFFSET, *, shards: int | None = None, stl: StlTarget | None = None,
+                 reference: str = "hover", engine: str = "hypothesis") -> list[FalsifyShard]:
+    """The shards of a falsification of ``n_cases`` closed-loop runs (see the module docstring);
+    raises ValueError naming a bad argument."""
+    if not isinstance(n_cases, int) or isinstance(n_cases, bool) or n_cases < 1:
+        raise ValueError(f"run_falsify: n_examples = {n_cases!r}; expected >= 1")
+    if not 0.0 <= max_offset <= math.pi:
+        raise ValueError(f"run_falsify: max_offset = {max_offset!r}; expected a value in [0, pi] rad")
+    if not (math.isfinite(horizon) and horizon > 0):
+        raise ValueError(f"--horizon = {horizon!r}; expected a positive number of seconds")
+    if reference not in SCENARIOS:
+        raise ValueError(f"--scenario {reference!r}; expected one of {', '.join(SCENARIOS)} (a level start at the home "
+                         "posture)")
+    if engine not in ENGINES:
+        raise ValueError(f"--engine {engine!r}; expected one of {', '.join(ENGINES)}")
+    if engine == "psy-taliro" and stl is None:
+        raise ValueError("--engine psy-taliro minimises one cost, the STL robustness: it needs --spec")
+    k = check_shards(shards, n_cases, SHARD_CASES)
+    fmu = None if controller_fmu is None else str(Path(controller_fmu).resolve())
+    return [FalsifyShard(i, k, shard_seed(seed, i), n, float(horizon), fmu, float(max_offset), reference, stl, engine)
+            for i, n in enumerate(shard_sizes(n_cases, k))]
+
+
+def falsify_shard(shard: FalsifyShard) -> dict:
+    """Run one shard's search in this process (no files): ``{"index", "records": [{"inputs",
+    "measures"}...] in the order flown, "seconds", "engine"}``. The runs record no link poses (the
+    worst cases are flown again with them)."""
+    t0 = time.perf_counter()
+    if shard.engine == "psy-taliro":
+        records = _psy_taliro_search(shard)
+    else:
+        records = _hypothesis_search(shard)
+    return dict(index=shard.index, seed=shard.seed, records=records, seconds=time.perf_counter() - t0,
+                engine=shard.engine)
+
+
+def _hypothesis_search(shard: FalsifyShard) -> list[dict]:
     from hypothesis import HealthCheck, Phase, given, settings, target
     from hypothesis import seed as hseed
     from hypothesis import strategies as st
 
-    from verification.search.strategies import gains, unit_vectors
+    from verification.search.strategies import gains, process_independent_draws, unit_vectors
 
-    if n_examples < 1:
-        raise ValueError(f"run_falsify: n_examples = {n_examples!r}; expected >= 1")
-    if not 0.0 <= max_offset <= math.pi:
-        raise ValueError(f"run_falsify: max_offset = {max_offset!r}; expected a value in [0, pi] rad")
+    targets = target_table(shard.stl)
+    cfg = settings(max_examples=shard.n_cases, deadline=None, database=None, derandomize=False, print_blob=False,
+                   phases=[Phase.generate, Phase.target], suppress_health_check=list(HealthCheck))
+    records: list[dict] = []
+
+    @cfg
+    @given(unit_vectors(), st.floats(0.0, shard.max_offset, allow_nan=False), gains())
+    def search(axis, angle, g):
+        inputs = case_inputs(axis, angle, g[0], g[1], shard.horizon, shard.controller_fmu, shard.reference)
+        m, _ = evaluate_case(inputs, record_links=False, stl=shard.stl)
+        for key, (_, _, sense, _, label) in targets.items():
+            v = measure(m, key)
+            if v is not None:  # None: not measured in this case (no target; counted as unmeasured)
+                target(target_score(v) if key.startswith("rho:") else (v if sense == "max" else -v), label=label)
+        records.append(dict(inputs=inputs, measures=m))
+
+    with process_independent_draws():
+        (hseed(shard.seed)(search) if shard.seed is not None else search)()
+    return records
+
+
+def _psy_taliro_search(shard: FalsifyShard) -> list[dict]:
+    """psy-taliro's dual annealing (scipy's, no local search) over (u, v) -> the offset axis
+    (reduced_loop.unit_vector_from's map), the angle and the gains, minimising min over the requirements
+    of ρ (clipped to ±1e12); exactly ``n_cases`` runs."""
+    try:
+        import staliro
+        from staliro.optimizers import DualAnnealing
+    except ImportError as exc:
+        raise RuntimeError("--engine psy-taliro needs the psy-taliro package (pip install psy-taliro)") from exc
+    from verification.lemma1.reduced_loop import GAIN_RANGE, unit_vector_from
+
+    records: list[dict] = []
+
+    class Budget(Exception):
+        pass
+
+    @staliro.costfunc
+    def cost(inputs):
+        if len(records) >= shard.n_cases:
+            raise Budget
+        x = inputs.static
+        case = case_inputs(unit_vector_from(x["u"], x["v"]), x["angle"], x["c0"], x["c1"], shard.horizon,
+                           shard.controller_fmu, shard.reference)
+        m, _ = evaluate_case(case, record_links=False, stl=shard.stl)
+        records.append(dict(inputs=case, measures=m))
+        rhos = [measure(m, k) for k in target_table(shard.stl)]
+        rhos = [r for r in rhos if r is not None]
+        return -target_score(min(rhos)) if rhos else 1e12
+
+    options = staliro.TestOptions(static_inputs={"u": (0.0, 1.0), "v": (0.0, 1.0), "angle": (0.0, shard.max_offset),
+                                                 "c0": GAIN_RANGE, "c1": GAIN_RANGE},
+                                  iterations=shard.n_cases, runs=1, seed=0 if shard.seed is None else shard.seed)
+    try:
+        staliro.staliro(cost, DualAnnealing(), options)
+    except Budget:
+        pass
+    return records
+
+
+def run_shard(shard) -> dict:
+    """Run one shard of either search (a falsification or an exploration shard): the function the
+    executors map."""
+    if isinstance(shard, FalsifyShard):
+        return falsify_shard(shard)
+    from verification.search.explore import explore_shard
+
+    return explore_shard(shard)
+
+
+def fly_worst(job: tuple) -> tuple:
+    """(measures, Trace with every link) of one case: ``job`` = (inputs, StlTarget or None)."""
+    inputs, stl = job
+    return evaluate_case(inputs, record_links=True, stl=stl)
+
+
+def _replay_command(cases_path: Path, line: int) -> str:
+    return python_command("-m", "verification.cli", "falsify", "replay", cases_path, "--line", line)
+
+
+def _run_command(plan: list[FalsifyShard], out: Path, seed) -> str:
+    s = plan[0]
+    args = ["-m", "verification.cli", "falsify", "--cases", sum(x.n_cases for x in plan), "--out", out,
+            "--horizon", repr(s.horizon), "--shards", s.n_shards]
+    args += ["--seed", seed] if seed is not None else ["--no-seed"]
+    if s.max_offset != MAX_OFFSET:
+        args += ["--max-offset", repr(math.degrees(s.max_offset))]
+    if s.reference != "hover":
+        args += ["--scenario", s.reference]
+    if s.controller_fmu is not None:
+        args += ["--fmu", s.controller_fmu]
+    if s.stl is not None:
+        args += ["--spec", s.stl.spec] + [a for r in s.stl.requirements for a in ("--requirement", r)]
+    if s.engine != "hypothesis":
+        args += ["--engine", s.engine]
+    return python_command(*args)
+
+
+def merge_falsify(out_dir, plan: list[FalsifyShard], results: list[dict], seed, *, map_fn: MapFn | None = None,
+                  quick: bool = False, t0: float | None = None) -> dict:
+    """Merge the shards' results (in shard order; a worst case is replaced only by a strictly worse
+    one), write ``falsify_cases.jsonl``, fly the worst cases again with every link (through
+    ``map_fn``) and save their Traces, write ``falsify_summary.json``; return the summary."""
+    map_fn = map_fn or serial_map
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     cases_path = out / "falsify_cases.jsonl"
-    cases_path.write_text("")
+    stl = plan[0].stl
+    targets = target_table(stl)
+    records = []
+    for shard, res in zip(plan, results):
+        for r in res["records"]:
+            k = len(records) + 1
+            rec = dict(index=k, inputs=r["inputs"], measures=r["measures"], shard=shard.index,
+                       command=_replay_command(cases_path, k))
+            if stl is not None:
+                rec["stl"] = {"spec": stl.spec, "requirements": list(stl.requirements)}
+            records.append(rec)
+    atomic_write_text(cases_path, "".join(json.dumps(r) + "\n" for r in records))
+    worst: dict = {}
+    for rec in records:
+        for key, (_, _, sense, _, _) in targets.items():
+            if _better(sense, measure(rec["measures"], key), worst.get(key, {}).get("value")):
+                worst[key] = dict(value=measure(rec["measures"], key), rec=rec)
     for old in out.glob("falsify_worst_*.npz"):
         old.unlink()
-    cfg = settings(max_examples=n_examples, deadline=None, database=None, derandomize=False, print_blob=False,
-                   phases=[Phase.generate, Phase.target], suppress_health_check=list(HealthCheck))
-    worst: dict = {}
-    lines = [0]
-    t0 = time.time()
-
-    @cfg
-    @given(unit_vectors(), st.floats(0.0, max_offset, allow_nan=False), gains())
-    def search(axis, angle, g):
-        inputs = case_inputs(axis, angle, g[0], g[1], horizon, controller_fmu)
-        m, trace = evaluate_case(inputs)
-        for key, (_, _, sense, _, label) in TARGETS.items():
-            v = m[key]
-            if v is not None:  # None: not measured in this case (no target; counted as unmeasured)
-                target(v if sense == "max" else -v, label=label)
-        lines[0] += 1
-        rec = dict(index=lines[0], inputs=inputs, measures=m, command=_replay_command(cases_path, lines[0]))
-        with cases_path.open("a") as f:
-            f.write(json.dumps(rec) + "\n")
-        for key in TARGETS:
-            if _better(key, m[key], worst.get(key, {}).get("value")):
-                worst[key] = dict(value=m[key], index=lines[0], inputs=inputs, command=rec["command"], trace=trace)
-
-    (hseed(seed)(search) if seed is not None else search)()
-    worst_cases = []
-    for key, (prop, text, _, slug, _) in TARGETS.items():
+    lines = sorted({w["rec"]["index"] for w in worst.values()})
+    flown = dict(zip(lines, map_fn(fly_worst, [(records[i - 1]["inputs"], stl) for i in lines])))
+    worst_cases, identical = [], {}
+    for key, (prop, text, _, slug, _) in targets.items():
         w = worst.get(key)
         if w is None:
             continue
-        label = f"falsify_worst_{slug}"
-        w["trace"].meta["falsify_target"] = key
-        w["trace"].save(out / f"{label}.npz")
-        worst_cases.append(dict(property=prop, target=text, value=w["value"], inputs=w["inputs"],
-                                reproduce=w["command"], trace=label))
-    summary = dict(examples_run=lines[0], profile=f"falsify{'-quick' if quick else ''} (hypothesis, "
-                   f"max_examples={n_examples}, no example database, generate+target)", seed=seed,
-                   command=_run_command(n_examples, out, seed, horizon, controller_fmu),
+        rec, label = w["rec"], f"falsify_worst_{slug}"
+        measures, trace = flown[rec["index"]]
+        identical[label] = measures == rec["measures"]
+        trace.meta["falsify_target"] = key
+        trace.save(out / f"{label}.npz")
+        value = w["value"] if w["value"] is None or math.isfinite(w["value"]) else None
+        worst_cases.append(dict(property=prop, target=text, value=value, inputs=rec["inputs"],
+                                reproduce=rec["command"], trace=label))
+    engine = plan[0].engine
+    profile = (f"falsify{'-quick' if quick else ''} ({engine}, {len(records)} cases in {len(plan)} search(es), "
+               + ("no example database, generate+target)" if engine == "hypothesis" else "dual annealing)"))
+    summary = dict(examples_run=len(records), profile=profile, seed=seed, command=_run_command(plan, out, seed),
                    observations=str(cases_path), worst_cases=worst_cases)
-    records = [json.loads(x) for x in cases_path.read_text().splitlines()]
-    stats = dict(duration_s=time.time() - t0, horizon_s=horizon, max_offset_deg=math.degrees(max_offset),
-                 loop="direct" if controller_fmu is None else "fmu",
-                 violations={k: sum(r["measures"][k] is False for r in records)
-                             for k in ("bounded", "qp_ok", "lemma1_ok", "rank_ok", "sv_ok")},
-                 unmeasured={k: sum(r["measures"][k] is None for r in records) for k in ("lemma1_ok",)},
-                 cases_with_holding_steps=sum(r["measures"]["n_hold"] > 0 for r in records),
-                 trace_files={wc["trace"]: f"{wc['trace']}.npz" for wc in worst_cases})
+    ms = [r["measures"] for r in records]
+    stats = dict(duration_s=None if t0 is None else time.time() - t0, horizon_s=plan[0].horizon,
+                 max_offset_deg=math.degrees(plan[0].max_offset), scenario=plan[0].reference,
+                 loop="direct" if plan[0].controller_fmu is None else "fmu", engine=engine,
+                 shards=[dict(index=s.index, seed=s.seed, cases=s.n_cases, seconds=r.get("seconds"))
+                         for s, r in zip(plan, results)],
+                 violations={k: sum(m[k] is False for m in ms) for k in ("bounded", "qp_ok", "lemma1_ok", "rank_ok",
+                                                                           "sv_ok")},
+                 unmeasured={k: sum(m[k] is None for m in ms) for k in ("lemma1_ok",)},
+                 cases_with_holding_steps=sum(m["n_hold"] > 0 for m in ms),
+                 trace_files={wc["trace"]: f"{wc['trace']}.npz" for wc in worst_cases},
+                 worst_replayed_identically=identical)
+    if stl is not None:
+        stats["stl"] = dict(stl.describe(), by_requirement={r: requirement_summary(records, r) for r in stl.requirements})
     atomic_write_text(out / "falsify_summary.json", json.dumps(dict(summary, details=stats), indent=1))
     return summary
 
 
+def requirement_summary(records: list[dict], req: str) -> dict:
+    """Over the cases: how many violate / pass / could not measure STL requirement ``req``, and the
+    lowest ρ (its case and the clause attaining it)."""
+    ms = [(r["index"], r["measures"]["stl"][req]) for r in records]
+    rated = [(rho_value(m), i, m) for i, m in ms if rho_value(m) is not None]
+    out = dict(cases=len(ms), violated=sum(m["status"] == "fail" for _, m in ms),
+               passed=sum(m["status"] == "pass" for _, m in ms), not_measured=sum(m["status"] == "error" for _, m in ms))
+    if rated:
+        _, i, m = min(rated, key=lambda x: (x[0], x[1]))
+        out.update(min_rho=m["rho"], min_rho_text=m["rho_text"], min_rho_case=i, min_rho_spec=m["spec"],
+                   min_rho_t=m["t_worst"], min_rho_component=m["component"])
+    else:
+        errs = [m["reason"] for _, m in ms if m.get("reason")]
+        out.update(min_rho=None, min_rho_text="not measured", reason=errs[0] if errs else "no case")
+    return out
+
+
+def run_falsify(n_examples: int, out_dir, seed: int | None = 0, horizon: float = 2.0, controller_fmu=None,
+                quick: bool = False, max_offset: float = MAX_OFFSET, *, map_fn: MapFn | None = None,
+                shards: int | None = None, stl: StlTarget | None = None, reference: str = "hover",
+                engine: str = "hypothesis") -> dict:
+    """Search ``n_examples`` closed-loop runs (offset axis, angle ≤ ``max_offset`` [rad], c0, c1) in
+    ``shards`` independent searches run through ``map_fn`` (default: one after the other in this
+    process), with ``target()`` on each target (TARGETS, or ρ of ``stl``'s requirements); write
+    ``falsify_cases.jsonl``, the worst cases' Traces and ``falsify_summary.json`` (with counts)
+    under ``out_dir``; return the exploration summary (reports.bundle ``Exploration`` form).
+    ``seed`` (None: hypothesis' own randomness) fixes the search: no example database is used, so
+    a rerun with the same seed and shards gives the same cases on any executor. ``quick`` only
+    names the profile (the budget is ``n_examples``)."""
+    t0 = time.time()
+    plan = plan_falsify(n_examples, seed, horizon, controller_fmu, max_offset, shards=shards, stl=stl,
+                        reference=reference, engine=engine)
+    results = (map_fn or serial_map)(run_shard, plan)
+    return merge_falsify(out_dir, plan, results, seed, map_fn=map_fn, quick=quick, t0=t0)
+
+
 def replay(cases_path, line: int, record_links: bool = True) -> dict:
-    """Re-run the case on line ``line`` (1-based, its ``index``) of a falsify_cases.jsonl."""
+    """Re-run the case on line ``line`` (1-based, its ``index``) of a falsify_cases.jsonl (with the
+    STL requirements it was measured on: the spec file named in the record)."""
     rec = read_case_line(cases_path, line)
-    measures, _ = evaluate_case(rec["inputs"], record_links)
+    stl = None
+    if rec.get("stl"):
+        stl = StlTarget.from_file(rec["stl"]["spec"], rec["stl"]["requirements"])
+    measures, _ = evaluate_case(rec["inputs"], record_links, stl=stl)
     return dict(index=rec["index"], inputs=rec["inputs"], measures=measures,
                 identical_to_recorded=measures == rec["measures"])
 
@@ -315,50 +558,45 @@ def replay(cases_path, line: int, record_links: bool = True) -> dict:
 # ---------------------------------------------------------------------------------------------
 
 
-def _explore_job(n: int, out: str, seed, database: bool):
-    from verification.search.explore import run_explore, worst_cases
-
-    s = run_explore(n, out, seed=seed, database=database)
-    return s, worst_cases(s)
-
-
-def exploration_bundle(out_dir, quick: bool, seed: int | None = 0, *, jobs: int = 2, n_explore: int | None = None,
-                       n_falsify: int | None = None, controller_fmu=None) -> dict:
+def exploration_bundle(out_dir, quick: bool, seed: int | None = 0, *, jobs: int | None = None,
+                       n_explore: int | None = None, n_falsify: int | None = None, controller_fmu=None,
+                       map_fn: MapFn | None = None, shards: int | None = None) -> dict:
     """The reduced-loop exploration (verification.search.explore: L1-REDUCED and the rank conditions at
     random states, in ``out_dir/explore``) and the closed-loop falsification (:func:`run_falsify`,
     files in ``out_dir``), their worst cases merged into one reports.bundle ``Exploration`` dict,
     written atomically to ``out_dir/exploration.json`` and returned.
 
-    Budgets: QUICK_BUDGET when ``quick`` (measured 10 s on 2 cores with ``jobs=2``), FULL_BUDGET
-    otherwise (60 s); ``n_explore`` (per property) and ``n_falsify`` override them. ``jobs`` >= 2 runs the
-    reduced-loop exploration in a second process while the falsification runs here (results do
-    not depend on ``jobs``). No example database: the same seed gives the same cases. The
-    worst cases' ``trace`` labels name ``out_dir/<label>.npz`` (see :func:`exploration_traces`).
-    ``observations`` is a path relative to ``out_dir`` (where exploration.json and the report's
-    results.json live) of a JSONL joining both case files (each line with its ``source``)."""
+    Budgets: QUICK_BUDGET when ``quick``, FULL_BUDGET otherwise; ``n_explore`` (per property) and
+    ``n_falsify`` override them. Every shard of both searches goes to ``map_fn`` in one call, so
+    they run side by side on an executor (default: in this process); ``shards`` fixes the
+    falsification's split (default from its budget); ``jobs`` is ignored (the executor decides).
+    No example database: the same seed gives the same cases. The worst cases' ``trace`` labels
+    name ``out_dir/<label>.npz`` (see :func:`exploration_traces`). ``observations`` is a path
+    relative to ``out_dir`` (where exploration.json and the report's results.json live) of a
+    JSONL joining both case files (each line with its ``source``)."""
+    from verification.search.explore import merge_explore, plan_explore
+
+    t0 = time.time()
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     ne, nf = QUICK_BUDGET if quick else FULL_BUDGET
     ne, nf = n_explore or ne, n_falsify or nf
     explore_dir = out / "explore"
-    if jobs >= 2:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
+    ex_plan = plan_explore(ne, seed, database=None)
+    fal_plan = plan_falsify(nf, seed, controller_fmu=controller_fmu, shards=shards)
+    results = (map_fn or serial_map)(run_shard, ex_plan + fal_plan)
+    ex = merge_explore(explore_dir, ex_plan, results[:len(ex_plan)], ne, seed)
+    fal = merge_falsify(out, fal_plan, results[len(ex_plan):], seed, map_fn=map_fn, quick=quick, t0=t0)
+    from verification.search.explore import worst_cases as explore_worst
 
-        with ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn")) as pool:
-            fut = pool.submit(_explore_job, ne, str(explore_dir), seed, False)
-            fal = run_falsify(nf, out, seed=seed, controller_fmu=controller_fmu, quick=quick)
-            ex, ex_worst = fut.result()
-    else:
-        ex, ex_worst = _explore_job(ne, str(explore_dir), seed, False)
-        fal = run_falsify(nf, out, seed=seed, controller_fmu=controller_fmu, quick=quick)
+    ex_worst = explore_worst(ex)
     obs = out / "exploration_cases.jsonl"
     text = []
     for source, path in (("explore", Path(ex["cases"])), ("falsify", Path(fal["observations"]))):
         for line in path.read_text().splitlines():
             text.append(json.dumps(dict(json.loads(line), source=source)))
     atomic_write_text(obs, "\n".join(text) + "\n")
-    args = ["-m", "verification.search.falsify", "bundle", "--out", out]
+    args = ["-m", "verification.cli", "falsify", "bundle", "--out", out]
     args += ["--seed", seed] if seed is not None else ["--no-seed"]
     if quick:
         args.append("--quick")
@@ -366,6 +604,8 @@ def exploration_bundle(out_dir, quick: bool, seed: int | None = 0, *, jobs: int 
         args += ["--n-explore", n_explore]
     if n_falsify:
         args += ["--n-falsify", n_falsify]
+    if shards:
+        args += ["--shards", shards]
     if controller_fmu is not None:
         args += ["--fmu", Path(controller_fmu).resolve()]
     n_ex = sum(p["n_tried"] for p in ex["properties"].values())
@@ -384,44 +624,3 @@ def exploration_traces(out_dir) -> dict[str, str]:
     s = json.loads((out / "exploration.json").read_text())
     labels = {w["trace"] for w in s["worst_cases"] if w.get("trace")}
     return {lab: f"{lab}.npz" for lab in sorted(labels) if (out / f"{lab}.npz").is_file()}
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m verification.search.falsify", description=__doc__.split("\n")[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    r = sub.add_parser("run", help="closed-loop falsification search")
-    r.add_argument("--examples", type=int, default=50)
-    r.add_argument("--out", required=True)
-    r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--no-seed", action="store_true", help="hypothesis' own randomness")
-    r.add_argument("--horizon", type=float, default=2.0)
-    r.add_argument("--fmu", default=None, help="controller FMU (default: the controller in-process)")
-    p = sub.add_parser("replay", help="re-run one recorded case")
-    p.add_argument("cases")
-    p.add_argument("--line", type=int, required=True)
-    b = sub.add_parser("bundle", help="reduced-loop exploration + falsification -> exploration.json")
-    b.add_argument("--out", required=True)
-    b.add_argument("--seed", type=int, default=0)
-    b.add_argument("--no-seed", action="store_true")
-    b.add_argument("--quick", action="store_true")
-    b.add_argument("--n-explore", type=int, default=None)
-    b.add_argument("--n-falsify", type=int, default=None)
-    b.add_argument("--fmu", default=None)
-    b.add_argument("--jobs", type=int, default=2)
-    a = ap.parse_args(argv)
-    if a.cmd == "replay":
-        res = replay(a.cases, a.line)
-        print(json.dumps(res, indent=1))
-        return 0 if res["identical_to_recorded"] else 1
-    seed = None if a.no_seed else a.seed
-    if a.cmd == "run":
-        s = run_falsify(a.examples, a.out, seed, a.horizon, a.fmu)
-    else:
-        s = exploration_bundle(a.out, a.quick, seed, jobs=a.jobs, n_explore=a.n_explore, n_falsify=a.n_falsify,
-                               controller_fmu=a.fmu)
-    print(json.dumps(s, indent=1))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,4 +1,4 @@
-"""Hypothesis strategies for the verification properties (issue 5, Sec. 2).
+"""Hypothesis strategies for the verification properties.
 
 - :func:`uniform_rotations`: Haar-uniform on SO(3) (Shoemake's method from three uniforms);
 - :func:`rotations_within`: uniform axis, angle in [0, max_angle] (shrinks towards the identity);
@@ -19,6 +19,7 @@ The numeric maps from drawn numbers to objects are the ones the seeded numpy che
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
@@ -26,6 +27,37 @@ from hypothesis import strategies as st
 
 from verification.lemma1.reduced_loop import (GAIN_RANGE, INERTIA_MAX_TILT, INERTIA_SCALE_RANGE, REDUCED_MAX_INITIAL, REFERENCES,
                            ReducedCase, axis_angle_to_R, inertia_near, uniform_rotation_from, unit_vector_from)
+
+@contextlib.contextmanager
+def process_independent_draws():
+    """Make a seeded Hypothesis search draw the same cases in every process.
+
+    Recent Hypothesis releases mix the literal constants of the "local" modules loaded in the process
+    (every module outside site-packages and the standard library) into its draws. Which modules are
+    loaded depends on what the process ran before (a worker that ran another campaign first) and on
+    how jetcub is installed (editable or not), so one seed would give different cases on different
+    executors. Inside this context the local pool is empty: the draws depend on the seed and on
+    Hypothesis's own constants only. (Hypothesis offers no setting for this; the private hook is
+    checked for and left alone when a future release removes it.)"""
+    try:
+        from hypothesis.internal.conjecture import providers
+    except ImportError:  # pragma: no cover - another Hypothesis layout
+        yield
+        return
+    original = getattr(providers, "_get_local_constants", None)
+    cache = getattr(getattr(providers, "CONSTANTS_CACHE", None), "cache", None)
+    if original is None or cache is None or not hasattr(providers, "Constants"):
+        yield
+        return
+    empty = providers.Constants()
+    cache.clear()  # the cache holds the allowed local constants per choice type
+    providers._get_local_constants = lambda: empty
+    try:
+        yield
+    finally:
+        providers._get_local_constants = original
+        cache.clear()
+
 
 _unit = st.floats(0.0, 1.0, allow_nan=False)
 

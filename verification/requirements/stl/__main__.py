@@ -1,0 +1,5 @@
+"""``python -m verification.requirements.stl SPEC.toml [TRACE.npz ...]`` (see .command)."""
+
+from .command import main
+
+raise SystemExit(main())
