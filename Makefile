@@ -3,13 +3,14 @@
 #               jetcub's exit code: 0 all pass, 1 a requirement failed (both: make succeeds — the
 #               verdicts are in the report), 2 usage, 3 not measured / an output failed (make fails)
 # make test   : the test suite (same environment)
+# make lint   : ruff over every package (the rules are in pyproject.toml)
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.jetcub-installed
 OUT    ?= out
 
-.PHONY: install verify test bench clean
+.PHONY: install verify test lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -29,6 +30,9 @@ verify: $(STAMP)
 
 test: $(STAMP)
 	HYPOTHESIS_PROFILE=ci $(BIN)/python -m pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check plant controller fmus verification reports tests benchmarks examples
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_plant.py --json $(OUT)/bench/plant.json

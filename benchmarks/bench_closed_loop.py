@@ -49,7 +49,7 @@ from controller import laws  # noqa: E402
 from controller.params import ControllerParams  # noqa: E402
 from controller.references import make_reference  # noqa: E402
 from verification.loops.closed_loop import run_closed_loop  # noqa: E402
-from verification.robot.description import urdf_path  # noqa: E402
+from verification.robot.urdf import urdf_path  # noqa: E402
 
 KINDS = ("task-based", "momentum-based")
 START = np.array([0.0, 0.0, 5.0])  # [m]
@@ -95,7 +95,7 @@ def step_profile(urdf, duration: float = 3.0, top: int = 20) -> str:
     lines = [f"cProfile of FlightController.step, {duration:g} s of Task 1 (task-based), per control step "
              f"(cProfile's own overhead included):",
              f"  {'own µs':>8} {'total µs':>9} {'calls':>6}  function"]
-    for (file, line, name), (cc, nc, tt, ct, _) in rows:
+    for (file, line, name), (_cc, nc, tt, ct, _) in rows:
         where = f"{Path(file).name}:{line}({name})" if line else name
         lines.append(f"  {1e6 * tt / n_steps:8.1f} {1e6 * ct / n_steps:9.1f} {nc / n_steps:6.1f}  {where}")
     total = next((v[3] for k, v in stats.stats.items() if k[2] == "step" and k[0].endswith("laws.py")), 0.0)

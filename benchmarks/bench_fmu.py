@@ -36,7 +36,7 @@ from controller.references import make_reference  # noqa: E402
 from fmus.build import build_all  # noqa: E402
 from verification.loops.closed_loop import loop_setup, run_closed_loop  # noqa: E402
 from verification.loops.cosim import ControllerFmu, run_cosim  # noqa: E402
-from verification.robot.description import urdf_path  # noqa: E402
+from verification.robot.urdf import urdf_path  # noqa: E402
 
 
 def _timed(fn) -> float:
@@ -70,14 +70,16 @@ def main() -> int:
             setup = loop_setup(urdf, ref, params, args.duration, record_links=False)
             walls = {"direct": [], "controller_fmu": [], "both_fmus": [], "fmu_setup": []}
             for _ in range(max(args.repeats, 1)):
-                walls["direct"].append(_timed(lambda: run_closed_loop(urdf, ref, params, args.duration,
+                # each lambda is called by _timed at once, in this iteration: no late binding
+                walls["direct"].append(_timed(lambda: run_closed_loop(urdf, ref, params, args.duration,  # noqa: B023
                                                                       record_links=False)))
-                walls["controller_fmu"].append(_timed(lambda: run_cosim(urdf, ref, params, args.duration,
-                                                                        record_links=False, controller_fmu=controller)))
-                walls["both_fmus"].append(_timed(lambda: run_cosim(urdf, ref, params, args.duration,
+                walls["controller_fmu"].append(_timed(lambda: run_cosim(urdf, ref, params,  # noqa: B023
+                                                                        args.duration, record_links=False,
+                                                                        controller_fmu=controller)))
+                walls["both_fmus"].append(_timed(lambda: run_cosim(urdf, ref, params, args.duration,  # noqa: B023
                                                                    controller_fmu=controller, plant_fmu=plant)))
-                walls["fmu_setup"].append(_timed(lambda: ControllerFmu(controller, setup.model, setup.params,
-                                                                       ref).close()))
+                walls["fmu_setup"].append(_timed(lambda: ControllerFmu(controller, setup.model,  # noqa: B023
+                                                                       setup.params, ref).close()))  # noqa: B023
             w = {k: np.array(v) for k, v in walls.items()}
             steps = int(round(args.duration / params.period)) + 1
             r = dict(
@@ -94,8 +96,8 @@ def main() -> int:
             results[kind] = r
             c, b, o = r["ratio_controller_fmu"], r["ratio_both_fmus"], r["overhead_per_step_us"]
             cs = r["ratio_controller_fmu_steady"]
-            print(f"{kind:<15} real-time factor (median of {r['repeats']}): direct {r['rtf_direct']:5.2f}x | controller "
-                  f"FMU {r['rtf_controller_fmu']:5.2f}x | both FMUs {r['rtf_both_fmus']:5.2f}x")
+            print(f"{kind:<15} real-time factor (median of {r['repeats']}): direct {r['rtf_direct']:5.2f}x | "
+                  f"controller FMU {r['rtf_controller_fmu']:5.2f}x | both FMUs {r['rtf_both_fmus']:5.2f}x")
             print(f"{'':<15} throughput / direct: controller FMU min {c['min']:.3f} median {c['median']:.3f} max "
                   f"{c['max']:.3f} | both FMUs min {b['min']:.3f} median {b['median']:.3f} max {b['max']:.3f}")
             print(f"{'':<15} without the controller FMU's set-up ({r['fmu_setup_ms']:.0f} ms): controller FMU min "

@@ -28,14 +28,10 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import gc
-import json
-import os
-import platform
-import subprocess
 import sys
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Sequence
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
@@ -45,7 +41,7 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 from controller.model import RobotModel  # noqa: E402
-from verification.robot.description import urdf_path  # noqa: E402
+from verification.robot.urdf import urdf_path  # noqa: E402
 
 SEED = 20240611
 N_STATES = 100
@@ -185,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         payload = {
             "benchmark": "bench_model",
-            "timestamp_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "timestamp_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "git_commit": _git_commit(),
             "machine": info,
             "config": {

@@ -56,11 +56,7 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import gc
-import json
-import os
-import platform
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -72,7 +68,7 @@ if str(ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 
 from plant.dart_plant import JetPlant, PlantConfig  # noqa: E402
-from verification.robot.description import urdf_path  # noqa: E402
+from verification.robot.urdf import urdf_path  # noqa: E402
 
 MODES = ("ideal", "torque")
 START = np.array([0.0, 0.0, 5.0])  # I_p_B of the trimmed start state [m]
@@ -342,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         payload = {
             "benchmark": "bench_plant",
-            "timestamp_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "timestamp_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "git_commit": _git_commit(),
             "machine": info,
             "config": {"repeats": args.repeats, "warmup_runs": 1, "start_I_p_B": START.tolist(),

@@ -53,7 +53,8 @@ def measured(bench: Path, verify: Path, quick: Path) -> dict[str, tuple[float | 
     if pl:
         v = pl["vs_bare"]["plant"]
         out["plant / bare DART throughput (median ratio)"] = (
-            v["ratio_median"], f"bench_plant, bare DART in the same run (min {v['ratio_min']:.2f}, max {v['ratio_max']:.2f})")
+            v["ratio_median"],
+            f"bench_plant, bare DART in the same run (min {v['ratio_min']:.2f}, max {v['ratio_max']:.2f})")
     fm = _load(bench / "fmu.json")
     if fm:
         for kind in ("task-based", "momentum-based"):
@@ -61,7 +62,8 @@ def measured(bench: Path, verify: Path, quick: Path) -> dict[str, tuple[float | 
             for key, label in (("ratio_controller_fmu", "controller FMU"), ("ratio_both_fmus", "both FMUs")):
                 s = r[key]
                 out[f"{label} / in-process, {kind} (median ratio)"] = (
-                    s["median"], f"bench_fmu, {r['repeats']} interleaved rounds (min {s['min']:.2f}, max {s['max']:.2f})")
+                    s["median"],
+                    f"bench_fmu, {r['repeats']} interleaved rounds (min {s['min']:.2f}, max {s['max']:.2f})")
     for goal, folder in (("full jetcub verify [s]", verify), ("jetcub verify --quick [s]", quick)):
         doc = _load(folder / "verdicts.json")
         if doc and doc.get("provenance", {}).get("duration_s") is not None:

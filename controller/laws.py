@@ -104,16 +104,19 @@ class Diagnostics:
     ^{G[B]}h_ω and its rate Rᵀ[0 1]A T − S(ω)h_ω (the inputs of Lemma 1's errors); G_B_I0 (3,3)
     [kg m²]: the I_0 of this step (frozen, or re-frozen: ControllerParams.I0_refreeze); G_B_I (3,3) [kg m²]: the
     locked inertia ^{G[B]}I(s) of this step; inertia_drift |^{G[B]}I − I_0|_F;
-    Vm (momentum-based Lyapunov function); u_bounds_active: some bound of (7b) has a nonzero OSQP dual (it changes the optimum);
+    Vm (momentum-based Lyapunov function); u_bounds_active: some bound of (7b) has a nonzero OSQP dual (it
+    changes the optimum);
     com_error: I_p_G − I_p_G^d [m];
     u1_qp [N/s], u2_qp [rad/s]: the QP's solution (7) before the final clip to the bounds (NaN when the
     QP failed and the safe input was applied); u1_qp_tol (m) [N/s], u2_qp_tol (n) [rad/s]: how far
     OSQP's termination criterion lets that solution lie outside its box bounds
-    (:attr:`controller.qp.QPResult.row_tol`; NaN on failure); residual_w: the angular rows of the residual — |[0 1](σ̄ + A u1 + B̄ u3)| (task,
-    the ^{G[I]}ḧ_ω error of (19d) [N m/s]) or |[0 1](σ + A u1 + B u2)| (momentum) — at the applied input;
+    (:attr:`controller.qp.QPResult.row_tol`; NaN on failure); residual_w: the angular rows of the residual —
+    |[0 1](σ̄ + A u1 + B̄ u3)| (task, the ^{G[I]}ḧ_ω error of (19d) [N m/s]) or |[0 1](σ + A u1 + B u2)|
+    (momentum) — at the applied input;
     residual_w_held [N m/s] (task-based): the same angular error for the PREVIOUS step's applied input
     against this step's target — what the held command leaves at the end of its hold (NaN at the
-    first step); hddot_star (3) [N m/s]: Lemma 1's command (18a), G[B] (for h' = ^{G[B]}h_ω − h_j, see posture_momentum);
+    first step); hddot_star (3) [N m/s]: Lemma 1's command (18a), G[B] (for h' = ^{G[B]}h_ω − h_j, see
+    posture_momentum);
     V_plus, V3_plus, Vdot_closed_plus, eq15_residual_plus: V (21), V3, V̇ (23) and the (15) residual just
     after this step's joint-velocity change (base rate ω⁺ from (14) with the applied u2: the momentum is
     continuous, ω and so h̃̇ jump at a control instant); V, V3, ... above are the values before it.
@@ -498,7 +501,8 @@ class FlightController:
         k_ = self.model.m + self.model.n
         return x[:k_], x[k_:]
 
-    def step(self, state: ControllerState, meas: Measurement, ref: RefPoint) -> tuple[np.ndarray, np.ndarray, ControllerState, Diagnostics]:
+    def step(self, state: ControllerState, meas: Measurement,
+             ref: RefPoint) -> tuple[np.ndarray, np.ndarray, ControllerState, Diagnostics]:
         """One control step: (u1 [N/s], u2 [rad/s], next state, diagnostics)."""
         flat = self._check(meas)
         p, model = self.params, self.model
@@ -643,9 +647,9 @@ class FlightController:
         M_task = np.empty((6, m + self.model.n))
         M_task[:, :m] = k.A
         M_task[:, m:] = B_pre.dot(N)
-        return _TaskTerms(k.A, N, u2_bias, B_pre, M_task, sigma_bar, hddot_I, h_B, hp_B, hdot_B, RtAT, h_j_dot, h_j_ddot,
-                          omega, I0_inv, I0_wd_dot, I0_wd_ddot, h_tilde, h_tilde_dot, skv, skv_dot, E, hddot_star,
-                          ref.omega_d)
+        return _TaskTerms(k.A, N, u2_bias, B_pre, M_task, sigma_bar, hddot_I, h_B, hp_B, hdot_B, RtAT, h_j_dot,
+                          h_j_ddot, omega, I0_inv, I0_wd_dot, I0_wd_ddot, h_tilde, h_tilde_dot, skv, skv_dot, E,
+                          hddot_star, ref.omega_d)
 
     def _inertia_terms(self, I0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """I_0⁻¹, c0 I_0⁻¹, 1 + c0 I_0⁻¹ and c1 I_0⁻¹ of (18a), (21)–(23) [1/(kg m²)]: functions of
@@ -659,7 +663,8 @@ class FlightController:
         return self._inertia_cache
 
     # --- (7): the QP --------------------------------------------------------------------------------
-    def _qp_cost(self, M: np.ndarray, c: np.ndarray, H_x2: np.ndarray, g_x2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _qp_cost(self, M: np.ndarray, c: np.ndarray, H_x2: np.ndarray,
+                 g_x2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(7) λ_m|c + M x|² + x1ᵀ W x1 + (the joint terms in x2) as ½ xᵀH x + gᵀx (+ const), x = (u1, x2):
         H = 2λ_m MᵀM + blkdiag(2W, H_x2), g = 2λ_m Mᵀc + (0, g_x2). The one place the cost is assembled."""
         m = self.model.m

@@ -57,7 +57,8 @@ def _spd(name: str, M: np.ndarray, size: int) -> np.ndarray:
     if not np.all(np.isfinite(M)):
         raise ValueError(f"ControllerParams: field '{name}' has non-finite entries; expected a finite SPD matrix")
     if np.abs(M - M.T).max() > 1e-12 * max(1.0, np.abs(M).max()):
-        raise ValueError(f"ControllerParams: field '{name}' is not symmetric; expected a symmetric positive definite matrix")
+        raise ValueError(f"ControllerParams: field '{name}' is not symmetric; "
+                         "expected a symmetric positive definite matrix")
     lam = float(np.linalg.eigvalsh(M).min())
     if lam <= 0:
         raise ValueError(f"ControllerParams: field '{name}' has min eigenvalue {lam:.3g}; expected > 0 (SPD)")
@@ -67,7 +68,8 @@ def _spd(name: str, M: np.ndarray, size: int) -> np.ndarray:
 def _positive(name: str, v, allow_zero: bool = False) -> float:
     ok = isinstance(v, (int, float, np.floating)) and not isinstance(v, bool) and math.isfinite(v)
     if not ok or v < 0 or (v == 0 and not allow_zero):
-        raise ValueError(f"ControllerParams: field '{name}' = {v!r}; expected a finite number {'>=' if allow_zero else '>'} 0")
+        raise ValueError(f"ControllerParams: field '{name}' = {v!r}; "
+                         f"expected a finite number {'>=' if allow_zero else '>'} 0")
     return float(v)
 
 
@@ -143,7 +145,8 @@ class ControllerParams:
         if self.kind not in CONTROLLER_KINDS:
             raise ValueError(f"ControllerParams: field 'kind' = {self.kind!r}; expected one of {CONTROLLER_KINDS}")
         if self.c1_inertia not in C1_INERTIA:
-            raise ValueError(f"ControllerParams: field 'c1_inertia' = {self.c1_inertia!r}; expected one of {C1_INERTIA}")
+            raise ValueError(f"ControllerParams: field 'c1_inertia' = {self.c1_inertia!r}; "
+                             f"expected one of {C1_INERTIA}")
         if self.mapping not in MAPPING:
             raise ValueError(f"ControllerParams: field 'mapping' = {self.mapping!r}; expected one of {MAPPING}")
         for name in ("posture_momentum_ff", "I0_refreeze", "momentum_angular_ff"):
@@ -152,7 +155,8 @@ class ControllerParams:
         if self.qp_form not in QP_FORM:
             raise ValueError(f"ControllerParams: field 'qp_form' = {self.qp_form!r}; expected one of {QP_FORM}")
         if self.eq16_omega not in EQ16_OMEGA:
-            raise ValueError(f"ControllerParams: field 'eq16_omega' = {self.eq16_omega!r}; expected one of {EQ16_OMEGA}")
+            raise ValueError(f"ControllerParams: field 'eq16_omega' = {self.eq16_omega!r}; "
+                             f"expected one of {EQ16_OMEGA}")
         p = _positive("period", self.period)
         if p > 0.1:
             raise ValueError(f"ControllerParams: field 'period' = {p!r}; expected a value in (0, 0.1] s")
@@ -168,12 +172,14 @@ class ControllerParams:
         object.__setattr__(self, "W", _spd("W", self.W, 4))
         kp = np.asarray(self.K_P_postural, dtype=float)
         if kp.ndim != 1 or not np.all(np.isfinite(kp)) or np.any(kp <= 0):
-            raise ValueError(f"ControllerParams: field 'K_P_postural' = {kp!r}; expected a vector of finite numbers > 0")
+            raise ValueError(f"ControllerParams: field 'K_P_postural' = {kp!r}; "
+                             "expected a vector of finite numbers > 0")
         object.__setattr__(self, "K_P_postural", kp)
         if self.s_r is not None:
             s_r = np.asarray(self.s_r, dtype=float)
             if s_r.shape != kp.shape or not np.all(np.isfinite(s_r)):
-                raise ValueError(f"ControllerParams: field 's_r' has shape {s_r.shape}; expected {kp.shape} finite values [rad]")
+                raise ValueError(f"ControllerParams: field 's_r' has shape {s_r.shape}; "
+                                 f"expected {kp.shape} finite values [rad]")
             object.__setattr__(self, "s_r", s_r)
 
     @property

@@ -69,9 +69,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from .frames import attitude_to_R
-from .paper import (CHIRP_AMPLITUDE, CHIRP_F0, CHIRP_K, FLIGHT_PITCH, FLIGHT_SPEED, HOVER_HEIGHT,
-                    MANOEUVRE_DURATION,
-                    TASK1_AMPLITUDE, TASK1_FREQUENCY, TASK1_YAW_RATE, TASK2_YAW_CHANGE, TASK2_YAW_DELAY, TASK3_TURN)
+from .paper import (
+    CHIRP_AMPLITUDE,
+    CHIRP_F0,
+    CHIRP_K,
+    FLIGHT_PITCH,
+    FLIGHT_SPEED,
+    HOVER_HEIGHT,
+    MANOEUVRE_DURATION,
+    TASK1_AMPLITUDE,
+    TASK1_FREQUENCY,
+    TASK1_YAW_RATE,
+    TASK2_YAW_CHANGE,
+    TASK2_YAW_DELAY,
+    TASK3_TURN,
+)
 
 # ---------------------------------------------------------------------------------------------
 # Truncated Taylor jets: (f, f', f'', f''') of a function of t

@@ -3,7 +3,7 @@
     from fmus.build import build_all
     build_all(urdf)            # -> [fmus/build/JetcubController.fmu, fmus/build/JetcubPlant.fmu]
 
-``urdf`` is the generated robot description (``verification.robot.description.urdf_path()``; fmus may
+``urdf`` is the generated robot description (``verification.robot.urdf.urdf_path()``; fmus may
 not import verification, so the caller passes it). Each FMU is built in a fresh temporary
 directory and its file is replaced atomically (temporary name in the output directory, then
 rename). What goes into an FMU:

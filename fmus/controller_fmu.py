@@ -253,8 +253,8 @@ def controller_groups(joint_names, jet_names, home) -> list:
         p("u2_max", (), REAL, TUNABLE, "bound |u2| <= u2_max of (7b) [rad/s]", "rad/s", start=d.u2_max),
         p("c0", (), REAL, TUNABLE, "gain c0 of (18a) [1/s]", "1/s", start=d.c0),
         p("c1", (), REAL, TUNABLE, "gain c1 of (18a) [1/s]", "1/s", start=d.c1),
-        p("pinv_damping", (), REAL, TUNABLE, "damping eps of the pseudo-inverse of J_bar_w^s in (16) [kg.m2]; 0 = exact",
-          "kg.m2", start=d.pinv_damping),
+        p("pinv_damping", (), REAL, TUNABLE,
+          "damping eps of the pseudo-inverse of J_bar_w^s in (16) [kg.m2]; 0 = exact", "kg.m2", start=d.pinv_damping),
         p("joint_limit_margin", (), REAL, TUNABLE, "joints are kept this far inside their limits by the u2 bounds "
           "[rad]", "rad", start=d.joint_limit_margin),
         p("qp_eps", (), REAL, TUNABLE, "OSQP absolute and relative tolerance [1]", "1", start=d.qp_eps),
@@ -465,7 +465,8 @@ class JetcubController(Fmi2Slave):
             q = x["I_q_B"]
             norm = float(np.linalg.norm(q))
             if not norm > 1e-6:
-                raise SlaveError(f"input I_q_B = {q.tolist()} has norm {norm!r}; expected a unit quaternion (x, y, z, w)")
+                raise SlaveError(f"input I_q_B = {q.tolist()} has norm {norm!r}; "
+                                 "expected a unit quaternion (x, y, z, w)")
             R = _frames.quat_xyzw_to_R(q)
         return _laws.Measurement(x["I_p_B"].copy(), R, x["I_v_B"].copy(), x["I_omega_B"].copy(), x["s"].copy(),
                                  x["ds"].copy(), x["T"].copy())
@@ -541,6 +542,7 @@ class JetcubController(Fmi2Slave):
             self.ctrl.qp.solve(*[_decode_value(a) for a in call["args"]],
                                **{k: _decode_value(v) for k, v in call["kwargs"].items()})
         self._pending_qp = None
-        self._qp_history = [([_decode_value(a) for a in c["args"]], {k: _decode_value(v) for k, v in c["kwargs"].items()})
+        self._qp_history = [([_decode_value(a) for a in c["args"]],
+                             {k: _decode_value(v) for k, v in c["kwargs"].items()})
                             for c in state["qp_history"]]
 

@@ -372,7 +372,8 @@ class JetPlant:
         self._T_max = np.array([j.T_max for j in self.jets])
         self._rate_max = np.array([j.rate_max for j in self.jets])
         self._axes = np.array([j.axis for j in self.jets])
-        actuator = dart.dynamics.ActuatorType.VELOCITY if self.config.joint_mode == "ideal" else dart.dynamics.ActuatorType.FORCE
+        actuator = (dart.dynamics.ActuatorType.VELOCITY if self.config.joint_mode == "ideal"
+                    else dart.dynamics.ActuatorType.FORCE)
         for i in self.dof:
             joint = skel.getJoint(self.joint_names[list(self.dof).index(i)])
             joint.setActuatorType(actuator)

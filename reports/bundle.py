@@ -37,9 +37,10 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -457,7 +458,8 @@ def bundle_from_dict(d: Any, base_dir: str | Path | None = None, verdicts: Any =
                 c.problems.append(f"results.traces[{k!r}]: trace file {str(full)!r} does not exist")
     mcaps = _label_map(d.get("mcap", {}), c, "results.mcap")
     fig2 = _parse_fig2(d["fig2"], c, "results.fig2") if d.get("fig2") is not None else None
-    sr = _parse_stable_range(d["stable_range"], c, "results.stable_range") if d.get("stable_range") is not None else None
+    sr = (_parse_stable_range(d["stable_range"], c, "results.stable_range")
+          if d.get("stable_range") is not None else None)
     ex = _parse_exploration(d["exploration"], c, "results.exploration") if d.get("exploration") is not None else None
     fm = _parse_fmus(d["fmu_validation"], c, "results.fmu_validation") if d.get("fmu_validation") is not None else None
     km = parse_mutants(d["mutants"], c, "results.mutants") if d.get("mutants") is not None else None

@@ -11,7 +11,8 @@ JSON form. :mod:`reports.bundle` hooks it into the bundle.
                "tol": number | null,                         # the bisection tolerance (null: an integer axis)
                "values": [number] | null,                    # an integer axis's values (every one flown)
                "chains": [{"controller": str, "task": str,
-                           "status": "margin" | "holds" | "fails-at-zero" | "non-monotone" | "nothing-to-keep" | "error",
+                           "status": "margin" | "holds" | "fails-at-zero" | "non-monotone" | "nothing-to-keep"
+                                     | "error",
                            "margin": number | null,          # largest magnitude seen to pass below the first failure
                            "first_fail": number | null,      # smallest magnitude seen to fail
                            "failing": str, "replay": str,    # what failed at first_fail, the command that replays it
@@ -31,8 +32,9 @@ Units: an axis's magnitudes (hi, tol, values, margin, first_fail, x) in its ``un
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 from .validation import _Checker
 

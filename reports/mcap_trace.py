@@ -75,7 +75,8 @@ FIELDS: dict[str, dict[str, tuple[str, str | None]]] = {
 
 #: the channels :func:`monitor_channels` writes: topic -> (schema name, description, {field: (row, description)})
 MONITOR_CHANNELS = {
-    "/qp/solution": ("jetcub.QpSolution", "The QP (7)'s solution before any clip, and OSQP's stated tolerance per row", {
+    "/qp/solution": ("jetcub.QpSolution",
+                     "The QP (7)'s solution before any clip, and OSQP's stated tolerance per row", {
         "u1_qp": ("u1_qp", "thrust rates of the QP's solution [N/s] (null where the QP failed)"),
         "u2_qp": ("u2_qp", "joint velocities of the QP's solution [rad/s] (null where the QP failed)"),
         "u1_qp_tol": ("u1_qp_tol", "OSQP's tolerance on each u1 row [N/s]"),
@@ -162,7 +163,7 @@ def read_trace(path: str | Path, scenario: str | None = None) -> tuple[Trace, li
     try:
         with open(path, "rb") as f:
             reader = make_reader(f, validate_crcs=True)
-            for schema, channel, message in reader.iter_messages(topics=list(FIELDS), log_time_order=False):
+            for _schema, channel, message in reader.iter_messages(topics=list(FIELDS), log_time_order=False):
                 if channel.message_encoding != "json" or channel.topic not in FIELDS:
                     continue
                 try:

@@ -45,15 +45,17 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
-from .atomic import atomic_path, atomic_write_text
 from controller.frames import R_to_quat_xyzw, quat_x_to
-from .foxglove_layout import layout_json
+
+from .atomic import atomic_path, atomic_write_text
 from .bundle import trace_problems
+from .foxglove_layout import layout_json
 from .trace import Trace
 from .validation import SchemaError
 from .verdicts import Verdicts, validate_verdicts
@@ -99,10 +101,12 @@ def _schemas(m: int, n: int) -> dict[str, dict]:
         "/state/momentum": ("jetcub.StateMomentum", "Angular momentum about the CoM, G[B] (body axes)", {
             "t": t, "G_B_h_w": num(3, "^{G[B]}h_omega, angular momentum about the CoM in body axes [kg m^2/s]"),
             "G_B_h_w_dot": num(3, "its time derivative as the controller evaluates it (G[B]) [N m]")}),
-        "/state/joints": ("jetcub.StateJoints", "Joint positions and velocities (order: metadata scenario.joint_names)", {
+        "/state/joints": ("jetcub.StateJoints",
+                          "Joint positions and velocities (order: metadata scenario.joint_names)", {
             "t": t, "s": num(n, "joint positions [rad]"), "ds": num(n, "joint velocities [rad/s]")}),
         "/state/thrust": ("jetcub.StateThrust", "Jet thrusts (order: metadata scenario.jet_names)", {
-            "t": t, "T": num(m, "thrust magnitudes [N]"), "dT": num(m, "thrust rates [N/s] (see metadata jetcub.dT_source)")}),
+            "t": t, "T": num(m, "thrust magnitudes [N]"),
+            "dT": num(m, "thrust rates [N/s] (see metadata jetcub.dT_source)")}),
         "/reference/com": ("jetcub.ReferenceCom", "CoM reference, inertial frame I", {
             "t": t, "I_p_G_ref": num(3, "desired CoM position in I [m]"),
             "I_v_G_ref": num(3, "desired CoM velocity in I [m/s]")}),
@@ -122,7 +126,8 @@ def _schemas(m: int, n: int) -> dict[str, dict]:
             "V2": num(None, "1/2 (c0+c1) h~^T I_0^-1 h~"), "V3": num(None, "1/2 |h~dot + skv + h~|^2"),
             "Vdot": num(None, "dV/dt from (22) along the measured state"),
             "Vdot_closed": num(None, "dV/dt closed form (23)"),
-            "assumptions_hold": _f("boolean", None, "Lemma 1's assumptions hold at this step (null: not recorded)", True),
+            "assumptions_hold": _f("boolean", None, "Lemma 1's assumptions hold at this step (null: not recorded)",
+                                   True),
             "bounds_active": _f("boolean", None, "a QP bound (7b) changes the optimum", True),
             "eq15_residual": num(None, "|^{G[B]}h_omega - I_0 ^B omega_B| (15) [kg m^2/s]"),
             "eq20_residual": num(None, "|sigma_bar + A u1 + B_bar u3| (20)"),
@@ -351,8 +356,17 @@ def _pose(p, q=(0.0, 0.0, 0.0, 1.0)):
 
 def _scene_message(v: _View, k: int, ts):
     """/thrust at step k: the thrust arrows, the stick figure, the CoM spheres."""
-    from foxglove.messages import (ArrowPrimitive, Color, LinePrimitive, LinePrimitiveLineType, Point3, SceneEntity,
-                                   SceneUpdate, SpherePrimitive, Vector3)
+    from foxglove.messages import (
+        ArrowPrimitive,
+        Color,
+        LinePrimitive,
+        LinePrimitiveLineType,
+        Point3,
+        SceneEntity,
+        SceneUpdate,
+        SpherePrimitive,
+        Vector3,
+    )
 
     entities = []
     if v.jet_p is not None and v.jet_l is not None and v.T is not None:

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .bundle import ReportBundle, load_bundle
 from .html import MAX_POINTS, render_report
 from .verdicts import load_verdicts
-from .bundle import ReportBundle, load_bundle
 
 
 def load_results_dir(directory: str | Path, results_name: str = "results.json",

@@ -42,7 +42,7 @@ class Trace:
         for k, v in values.items():
             self.rows.setdefault(k, []).append(v)
 
-    def finish(self) -> "Trace":
+    def finish(self) -> Trace:
         self.rows = {k: np.asarray(v) for k, v in self.rows.items()}
         return self
 
@@ -61,7 +61,7 @@ class Trace:
         return path
 
     @classmethod
-    def load(cls, path: str | Path) -> "Trace":
+    def load(cls, path: str | Path) -> Trace:
         with np.load(Path(path), allow_pickle=False) as z:
             meta = json.loads(str(z["__meta__"]))
             rows = {k: z[k] for k in z.files if k != "__meta__"}

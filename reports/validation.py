@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
+
 
 class SchemaError(ValueError):
     """Invalid report input; ``problems`` lists every violation as 'field: expected X, got Y'."""

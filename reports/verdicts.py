@@ -26,9 +26,10 @@ its id, ``task`` the run. A passing verdict has ρ >= 0, a failing one ρ <= 0.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from .validation import SchemaError, _all_set, _Checker, _json_able, _read_json
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
 import pytest
 from hypothesis import HealthCheck, Phase, settings
 from jetcub_test_helpers import random_rotation, random_state  # noqa: F401  (re-exported for fixtures)
@@ -21,7 +20,7 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 @pytest.fixture(scope="session")
 def urdf():
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     return urdf_path()
 

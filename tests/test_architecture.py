@@ -75,7 +75,8 @@ def floor(path_or_name) -> int | None:
     return FLOORS.index(sub) if sub in FLOORS else None
 
 
-@pytest.mark.parametrize("pkg,path", list(modules()), ids=lambda x: str(x.relative_to(ROOT)) if isinstance(x, Path) else x)
+@pytest.mark.parametrize("pkg,path", list(modules()),
+                         ids=lambda x: str(x.relative_to(ROOT)) if isinstance(x, Path) else x)
 def test_imports_follow_the_architecture(pkg, path):
     bad = [n for n in imported(path) if not _allowed(pkg, n)]
     assert not bad, f"{path.relative_to(ROOT)} imports {bad} (docs/architecture.md)"

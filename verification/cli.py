@@ -47,9 +47,14 @@ from pathlib import Path
 import numpy as np
 
 from verification.pipeline import searches
+from verification.pipeline.executor import (
+    ExecutorError,
+    OptionError,
+    SchedulerLostError,
+    add_executor_arguments,
+    executor_from_args,
+)
 from verification.pipeline.mutants import command as mutants_command
-from verification.pipeline.executor import (ExecutorError, OptionError, SchedulerLostError, add_executor_arguments,
-                                            executor_from_args)
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_ERROR, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 STATUS_EXIT = {"pass": EXIT_OK, "fail": EXIT_FAIL, "error": EXIT_ERROR}
@@ -60,7 +65,7 @@ class UsageError(ValueError):
 
 
 def _spec(args):
-    from verification.robot.description import RobotSpec, spec_from_toml
+    from verification.robot.spec import RobotSpec, spec_from_toml
 
     robot = getattr(args, "robot", None)
     try:
@@ -74,8 +79,7 @@ def model_info(spec) -> dict:
     (trim by DART's kinematics; the same residual recomputed with pinocchio's A(q))."""
     from controller.model import RobotModel
     from plant.dart_plant import JetPlant
-
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     urdf = urdf_path(spec)
     plant = JetPlant(urdf)
@@ -118,7 +122,8 @@ def _print_model_info(info: dict) -> None:
     print("\njoint               lower [rad]  upper [rad]  home [rad]")
     for j in info["joints"]:
         print(f"  {j['name']:<18}{j['lower_rad']:>10.4f}{j['upper_rad']:>13.4f}{j['home_rad']:>12.6f}")
-    print("\njet           parent frame       axis (jet frame)   world axis at home      mass [kg]  T_max [N]  |dT| [N/s]")
+    print("\njet           parent frame       axis (jet frame)   world axis at home      "
+          "mass [kg]  T_max [N]  |dT| [N/s]")
     for j in info["jets"]:
         ax = " ".join(f"{x:+.0f}" for x in j["axis_jet_frame"])
         wa = " ".join(f"{x:+.3f}" for x in j["axis_world_at_home"])
@@ -134,8 +139,7 @@ def _print_model_info(info: dict) -> None:
 def simulate_hover(spec, duration: float, joint_mode: str) -> dict:
     """Open loop: trim thrusts at the home posture, joints held, no controller."""
     from plant.dart_plant import JetPlant, PlantConfig
-
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     plant = JetPlant(urdf_path(spec), PlantConfig(joint_mode=joint_mode))
     trim = plant.trim(I_p_B=np.array([0.0, 0.0, 5.0]))
@@ -163,10 +167,9 @@ def simulate_scenario(spec, scenario: str, controller: str, joint_mode: str, dur
     from controller.params import ControllerParams
     from controller.references import make_reference
     from plant.dart_plant import PlantConfig
-
     from verification.loops.closed_loop import run_closed_loop
-    from verification.robot.description import urdf_path
     from verification.requirements.figures import DURATIONS, scenario_figures
+    from verification.robot.urdf import urdf_path
 
     duration = DURATIONS[scenario] if duration is None else duration
     ref = make_reference(scenario)
@@ -199,7 +202,6 @@ def simulate_scenario(spec, scenario: str, controller: str, joint_mode: str, dur
     result["controller_fmu"] = bool(fmu)
     if out is not None:
         from reports.mcap_writer import write_mcap
-
         from verification.lemma1.sampled import annotate
 
         trace.meta["figures"] = result["figures"]
@@ -214,7 +216,8 @@ def simulate_scenario(spec, scenario: str, controller: str, joint_mode: str, dur
 
 def _print_figures(result: dict) -> None:
     print(f"{result['scenario']} ({result['controller']}, {result['joint_mode']}): {result['simulated_s']:.2f} of "
-          f"{result['duration_s']:.2f} s simulated in {result['wall_s']:.1f} s ({result['real_time_factor']:.1f}x real time)")
+          f"{result['duration_s']:.2f} s simulated in {result['wall_s']:.1f} s "
+          f"({result['real_time_factor']:.1f}x real time)")
     if result["diverged"]:
         print(f"  DIVERGED: {result['diverged']['reason']}")
     for f in result["figures"]:
@@ -227,18 +230,20 @@ def _print_figures(result: dict) -> None:
 
 
 def _write_json(path: Path, obj: dict) -> None:
-    from verification.robot.description import atomic_write_text
+    from reports.atomic import atomic_write_text
 
     atomic_write_text(path, json.dumps(obj, indent=2) + "\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="jetcub", description="Co-simulation and verification of the jet-powered iCub's flight controller.")
+    p = argparse.ArgumentParser(
+        prog="jetcub", description="Co-simulation and verification of the jet-powered iCub's flight controller.")
     sub = p.add_subparsers(dest="command", required=True)
 
     model = sub.add_parser("model", help="the robot model").add_subparsers(dest="action", required=True)
     info = model.add_parser("info", help="mass, joints, jets and the home-posture trim")
-    info.add_argument("--robot", metavar="FILE.toml", help="override jets/home posture (see verification/robot/description.py)")
+    info.add_argument("--robot", metavar="FILE.toml",
+                      help="override jets/home posture (see verification/robot/spec.py)")
     info.add_argument("--json", action="store_true", help="print JSON instead of tables")
 
     sim = sub.add_parser("simulate", help="simulate a scenario")
@@ -419,7 +424,8 @@ def _run(args) -> int:
                 raise UsageError(f"--controller none needs scenario 'hover', got {args.scenario!r}")
             result = simulate_hover(spec, args.duration or 2.0, args.joint_mode)
             print(f"hover ({args.joint_mode}): {result['duration_s']:.3f} s simulated, CoM drift "
-                  f"{1e3 * result['com_drift_m']:.4f} mm (bound 1 mm), real-time factor {result['real_time_factor']:.1f}x"
+                  f"{1e3 * result['com_drift_m']:.4f} mm (bound 1 mm), "
+                  f"real-time factor {result['real_time_factor']:.1f}x"
                   f"  -> {'PASS' if result['passed'] else 'FAIL'}")
         else:
             result = simulate_scenario(spec, args.scenario, args.controller, args.joint_mode, args.duration, out,

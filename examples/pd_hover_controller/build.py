@@ -6,7 +6,7 @@ What goes into the FMU's resources: the slave script under the module name
 ``pd_hover_controller_<hash>`` (pythonfmu caches slave modules in ``sys.modules``: two FMUs whose
 scripts share a module name cannot live in one process, so the name carries a hash of the
 script, the URDF and the options), ``robot.urdf`` (the robot it controls: by default jetcub's
-generated URDF, found through ``verification.robot.description.urdf_path()`` — the only use of jetcub
+generated URDF, found through ``verification.robot.urdf.urdf_path()`` — the only use of jetcub
 here; the controller itself imports nothing from jetcub), ``pd_hover_config.json`` (the options
 and the hash, which also makes the GUID deterministic) and ``requirements.txt`` (numpy, pin).
 
@@ -35,7 +35,7 @@ REQUIREMENTS = ("numpy", "pin")
 def default_urdf() -> Path:
     """jetcub's generated robot URDF (generated on first use)."""
     sys.path.insert(0, str(HERE.parents[1]))
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     return Path(urdf_path())
 

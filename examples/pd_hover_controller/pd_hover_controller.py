@@ -225,7 +225,8 @@ class PdHoverController(Fmi2Slave):
                                  ("W_torque", "1/m", "allocation weight of the torque rows (vertical force: 1)"),
                                  ("K_P_joint", "1/s", "joint position gain of the postural PD"),
                                  ("K_D_joint", "1", "joint velocity gain of the postural PD"),
-                                 ("u1_max", "N/s", "bound |u1| <= u1_max"), ("u2_max", "rad/s", "bound |u2| <= u2_max")):
+                                 ("u1_max", "N/s", "bound |u1| <= u1_max"),
+                                 ("u2_max", "rad/s", "bound |u2| <= u2_max")):
             decl(name, (), Real, P, TUN, unit, f"{what} [{unit}]", DEFAULTS[name])
         decl("s_r", J, Real, P, TUN, "rad", "postural reference of joint {l} [rad]", [self.law.home[j] for j in J])
         # inputs (jetcub's contract; the quaternion only)

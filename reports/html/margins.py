@@ -78,7 +78,8 @@ def _axis_figure(a: MarginAxis, F) -> str:
                    for s in pts]
             text = [f"{'pass' if s.passed else 'FAIL' if s.passed is False else 'error'}; worst figure/bound "
                     f"{'n/a' if s.ratio is None else _fmt_num(s.ratio)}" for s in pts]
-            fig.add_trace(go.Scatter(x=x, y=y, mode="lines+markers", text=text, name=f"{ctrl} {TASK_NAMES.get(ch.task, ch.task)}",
+            fig.add_trace(go.Scatter(x=x, y=y, mode="lines+markers", text=text,
+                                     name=f"{ctrl} {TASK_NAMES.get(ch.task, ch.task)}",
                                      line=dict(color=COLORS[(2 * ci + ti) % len(COLORS)], width=1.3,
                                                dash=dashes[ti % 3]),
                                      marker=dict(symbol=sym, size=8)))
@@ -96,7 +97,8 @@ def _combined(m: Margins) -> str:
     per = ", ".join(f"{_esc(c)} {int(cm['passed'].get(c, 0))}/{sum(r['controller'] == c for r in cm['rows'])}"
                     for c in m.controllers)
     rows = "".join(
-        f"<tr><td>{_esc(r['controller'])}</td><td>{_esc(', '.join(f'{k} = {_fmt_num(v)}' for k, v in r['magnitudes'].items()))}"
+        f"<tr><td>{_esc(r['controller'])}</td>"
+        f"<td>{_esc(', '.join(f'{k} = {_fmt_num(v)}' for k, v in r['magnitudes'].items()))}"
         f"</td><td>{'pass' if r['passed'] else 'FAIL' if r['passed'] is False else 'error'}</td>"
         f"<td>{_esc(r.get('failing') or '')}</td></tr>" for r in cm["rows"])
     return (f"<h3>Random combinations (MARGIN-COMBINED)</h3><p>{cm['n']} draws of {cm['axes_per_combo']} axes, each "

@@ -62,7 +62,8 @@ def _legend_svg(x: float, y: float, lo: float, hi: float, label: str, has_margin
         parts.append(f'<rect x="{x + 120}" y="{y}" width="14" height="14" fill="#4caf50"/>'
                      f'<text x="{x + 140}" y="{y + 11}">stable</text>')
     parts.append(f'<rect x="{x}" y="{y + 36}" width="22" height="12" fill="none" stroke="#000" stroke-width="2.5" '
-                 f'stroke-dasharray="6 3"/><text x="{x + 28}" y="{y + 46}">the paper\'s stable range (Sec. IV B)</text>')
+                 f'stroke-dasharray="6 3"/><text x="{x + 28}" y="{y + 46}">'
+                 "the paper's stable range (Sec. IV B)</text>")
     return "".join(parts)
 
 
@@ -84,7 +85,8 @@ def svg_stable_map_2d(g: StableGrid2D, paper: Mapping[str, tuple[float, float]])
             if math.isfinite(m):
                 tip += f", {g.margin_label or 'margin'} = {_fmt_num(m)}"
             parts.append(f'<rect x="{x:.1f}" y="{y:.1f}" width="{cell:.1f}" height="{cell:.1f}" '
-                         f'fill="{_cell_fill(st, m, lo, hi)}" stroke="#fff" stroke-width="1"><title>{_esc(tip)}</title></rect>')
+                         f'fill="{_cell_fill(st, m, lo, hi)}" stroke="#fff" stroke-width="1">'
+                         f"<title>{_esc(tip)}</title></rect>")
             if not st:
                 parts.append(f'<text x="{x + cell / 2:.1f}" y="{y + cell / 2 + 4:.1f}" text-anchor="middle" '
                              f'fill="#fff" font-size="{min(16, cell * 0.6):.0f}">×</text>')
@@ -104,7 +106,8 @@ def svg_stable_map_2d(g: StableGrid2D, paper: Mapping[str, tuple[float, float]])
         # y grows downwards: c1 = b1 is the top edge
         yb = y0 + H - (_value_to_pos(g.c1, b1, 0.0, cell))
         ya = y0 + H - (_value_to_pos(g.c1, a1, 0.0, cell))
-        parts.append(f'<rect class="paper-range" x="{xa:.1f}" y="{yb:.1f}" width="{xb - xa:.1f}" height="{ya - yb:.1f}" '
+        parts.append(f'<rect class="paper-range" x="{xa:.1f}" y="{yb:.1f}" '
+                     f'width="{xb - xa:.1f}" height="{ya - yb:.1f}" '
                      f'fill="none" stroke="#000" stroke-width="2.5" stroke-dasharray="6 3">'
                      f'<title>paper: {a0} &lt; c0 &lt; {b0}, {a1} &lt; c1 &lt; {b1}</title></rect>')
     parts.append(f'<g transform="translate(0 {y0 + H + 48:.0f})">'

@@ -77,7 +77,8 @@ def _requirements_table(bundle: ReportBundle, out_dir: Path) -> str:
                     links.append(f'<a class="inreport" href="#{idx[key]}">(figures)</a>')
                     break
         why = f'<div class="reason">{_esc(r.reason)}</div>' if r.reason and r.reason not in str(r.measured) else ""
-        rows.append(f'<tr id="{_anchor("req", r.id)}" class="{_status_class(r.status)}"><td class="rid">{_esc(r.id)}</td>'
+        rows.append(f'<tr id="{_anchor("req", r.id)}" class="{_status_class(r.status)}">'
+                    f'<td class="rid">{_esc(r.id)}</td>'
                     f"<td>{_esc(r.title)}</td><td>{_esc(r.source)}</td><td>{fmt_value(r.threshold)}</td>"
                     f"<td>{fmt_value(r.measured)}{why}</td><td>{_robustness_cell(r.robustness)}</td>"
                     f"<td>{_status_badge(r.status)}</td>"
@@ -89,7 +90,8 @@ def _requirements_table(bundle: ReportBundle, out_dir: Path) -> str:
 
 
 def _exploration_section(e: Exploration, bundle: ReportBundle) -> str:
-    head = (f"<p>Examples run: <b>{e.examples_run}</b>" + (f", profile <code>{_esc(e.profile)}</code>" if e.profile else "")
+    head = (f"<p>Examples run: <b>{e.examples_run}</b>"
+            + (f", profile <code>{_esc(e.profile)}</code>" if e.profile else "")
             + (f", seed {e.seed}" if e.seed is not None else "") + ".")
     if e.command:
         head += f" Command: <code>{_esc(e.command)}</code>."
@@ -134,6 +136,7 @@ def _provenance_section(bundle: ReportBundle) -> str:
     pk = p.packages.items() if isinstance(p.packages, Mapping) else [(x, "") for x in p.packages]
     pkg = "".join(f"<tr><td>{_esc(k)}</td><td><code>{_esc(v)}</code></td></tr>" for k, v in pk)
     fm = "".join(f"<tr><td>{_esc(k)}</td><td><code>{_esc(v)}</code></td></tr>" for k, v in p.fmu_sha256.items())
-    return (f'<table class="meta">{t}</table><div class="cols"><div><h4>Packages</h4><table class="meta">{pkg or "<tr><td>—</td></tr>"}'
-            f'</table></div><div><h4>FMU checksums (sha256)</h4><table class="meta">{fm or "<tr><td>—</td></tr>"}</table>'
+    return (f'<table class="meta">{t}</table><div class="cols"><div><h4>Packages</h4>'
+            f'<table class="meta">{pkg or "<tr><td>—</td></tr>"}</table></div>'
+            f'<div><h4>FMU checksums (sha256)</h4><table class="meta">{fm or "<tr><td>—</td></tr>"}</table>'
             "</div></div>")

@@ -13,9 +13,10 @@ from controller.params import ControllerParams
 from plant.dart_plant import JetPlant
 
 Z3 = np.zeros(3)
+EYE3 = np.eye(3)
 
 
-def hover_ref(I_p_G, R_d=np.eye(3)):
+def hover_ref(I_p_G, R_d=EYE3):
     return RefPoint(I_p_G, Z3, Z3, Z3, R_d, Z3, Z3, Z3)
 
 
@@ -61,7 +62,8 @@ def eq15_residual_after_one_step(urdf, model, dt, eq16_omega):
         ref_plant = perturbed_plant(urdf, seed=2)
         st = ref_plant.state()
         plant.reset(I_p_B=st.I_p_B, I_R_B=st.I_R_B, s=st.s, I_omega_B=st.I_omega_B, ds=st.ds, T=st.T)
-    ctrl = FlightController(model, ControllerParams(eq16_omega=eq16_omega, I0_refreeze=False))  # keep the stale I_0 below
+    # keep the stale I_0 below
+    ctrl = FlightController(model, ControllerParams(eq16_omega=eq16_omega, I0_refreeze=False))
     meas = measure(plant)
     # freeze a different I_0 (as after some flight) so that u2_bias is not zero
     k0 = model.evaluate(meas.I_p_B, meas.I_R_B, meas.s)
@@ -78,8 +80,9 @@ def test_eq15_holds_in_dart_after_one_physics_step(urdf, model):
     one physics step, up to the O(dt) change of the state within that step (thrust torque,
     rotation of G[B], posture change): the relative residual is below 1e-2 at dt = 1 ms
     (measured 1.4e-3) and shrinks at least 5x at dt = 0.1 ms (measured 1.4e-4: first order).
-    The issue's "1e-6 after one physics step" is not reachable at dt = 1 ms for this reason. From a start where (15) does not hold yet, this needs the
-    momentum-consistent ω of ``eq16_omega="momentum"``; the measured ω leaves an O(1) residual
+    The issue's "1e-6 after one physics step" is not reachable at dt = 1 ms for this reason. From a
+    start where (15) does not hold yet, this needs the momentum-consistent ω of
+    ``eq16_omega="momentum"``; the measured ω leaves an O(1) residual
     because the base angular velocity jumps when the joint velocities do (momentum is conserved)."""
     r3 = eq15_residual_after_one_step(urdf, model, 1e-3, "momentum")
     r4 = eq15_residual_after_one_step(urdf, model, 1e-4, "momentum")
@@ -204,7 +207,8 @@ def test_qp_forms_u2_and_u3_give_the_same_input(urdf, model):
     k0 = model.evaluate(meas.I_p_B, meas.I_R_B, meas.s)
     out = {}
     for form in ("u2", "u3"):
-        ctrl = FlightController(model, ControllerParams(qp_form=form, qp_eps=1e-9, qp_max_iter=100000, I0_refreeze=False))
+        ctrl = FlightController(model, ControllerParams(qp_form=form, qp_eps=1e-9, qp_max_iter=100000,
+                                                        I0_refreeze=False))
         state = dataclasses.replace(ctrl.initial_state(), G_B_I0=k0.G_B_Ilock + np.diag([0.02, -0.02, 0.01]))
         u1, u2, _, d = ctrl.step(state, meas, hover_ref(plant.com() + 0.01))
         assert d.qp_status == 0, d.qp_status_text

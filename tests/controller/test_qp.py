@@ -174,7 +174,7 @@ def test_same_sequence_same_numbers():
     H = A.T @ A + np.eye(n)
     a, b = DenseQP(n, np.eye(n, dtype=bool), 1e-7, 1000), DenseQP(n, np.eye(n, dtype=bool), 1e-7, 1000)
     wa = wb = (None, None, None)
-    for k in range(10):
+    for _ in range(10):
         g = rng.standard_normal(n)
         ra = a.solve(H, g, np.eye(n), -np.ones(n), np.ones(n), *wa)
         rb = b.solve(H, g, np.eye(n), -np.ones(n), np.ones(n), *wb)

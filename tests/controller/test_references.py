@@ -66,9 +66,9 @@ def test_derivatives_match_finite_differences(name):
         S = {k: r.sample(t + k * H) for k in (-2, -1, 1, 2)}
         S[0] = s
 
-        def d(field):
-            return (S[-2].__dict__[field] - 8 * S[-1].__dict__[field] + 8 * S[1].__dict__[field]
-                    - S[2].__dict__[field]) / (12 * H)
+        def d(field):  # used only in this iteration (no late binding of S)
+            return (S[-2].__dict__[field] - 8 * S[-1].__dict__[field] + 8 * S[1].__dict__[field]  # noqa: B023
+                    - S[2].__dict__[field]) / (12 * H)  # noqa: B023
 
         assert_close(s.I_v_G, d("I_p_G"), f"{name} I_v_G", t)
         assert_close(s.I_a_G, d("I_v_G"), f"{name} I_a_G", t)
@@ -90,12 +90,12 @@ def test_body_rate_formula_against_rotation_derivative():
     for _ in range(20):
         c = rng.uniform(-1.5, 1.5, size=(3, 4))  # cubic angle trajectories a_i(t) = Σ c_ik t^k
 
-        def angles(t):
-            return np.array([np.polyval(ci[::-1], t) for ci in c])
+        def angles(t):  # angles and jets are used only in this iteration (no late binding of c)
+            return np.array([np.polyval(ci[::-1], t) for ci in c])  # noqa: B023
 
         def jets(t):
             tt = Jet.time(t)
-            return [ci[0] + ci[1] * tt + ci[2] * tt * tt + ci[3] * tt * tt * tt for ci in c]
+            return [ci[0] + ci[1] * tt + ci[2] * tt * tt + ci[3] * tt * tt * tt for ci in c]  # noqa: B023
 
         t = rng.uniform(-1, 1)
         w = body_rate_jets(*jets(t))
@@ -170,7 +170,8 @@ def test_task3_paper_numbers():
 def test_task3_position_is_integral_of_velocity():
     r = ref("task3")
     for t in [1.0, 2.0, 3.1, 4.5, 6.99, 7.0, 9.0, 12.0]:
-        exact = [quad(lambda u: r.sample(u).I_v_G[i], 0, t, points=[2, 7], epsabs=1e-12, limit=200)[0]
+        # quad calls the integrand at once, for this i: no late binding
+        exact = [quad(lambda u: r.sample(u).I_v_G[i], 0, t, points=[2, 7], epsabs=1e-12, limit=200)[0]  # noqa: B023
                  for i in range(2)]
         assert np.allclose(r.sample(t).I_p_G[:2] - P0[:2], exact, atol=1e-9), t
 

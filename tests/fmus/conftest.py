@@ -21,6 +21,5 @@ def fmu_paths(urdf, tmp_path_factory):
 
 @pytest.fixture
 def task1():
-    import numpy as np
 
     return make_reference("task1")

@@ -420,7 +420,7 @@ def test_a_python_host_keeps_its_own_interpreter(fmu_paths, monkeypatch, tmp_pat
 
 def test_the_fmu_records_the_building_interpreter(fmu_paths):
     """resources/jetcub_python.json: what the shim has compiled in (this interpreter)."""
-    for kind, fmu in fmu_paths.items():
+    for fmu in fmu_paths.values():
         with zipfile.ZipFile(fmu) as z:
             record = json.loads(z.read(f"resources/{PYTHON_RECORD}"))
         assert record["python_executable"] == sys.executable and record["prefix"] == sys.prefix

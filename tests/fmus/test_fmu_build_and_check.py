@@ -115,7 +115,7 @@ def test_every_diagnostics_field_is_an_fmu_output(descriptions):
     from controller.laws import Diagnostics
     from controller.model import RobotModel
     from fmus.controller_fmu import DIAGNOSTICS, diagnostic_labels
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     model = RobotModel(urdf_path())
     joints, jets = model.joint_names, [j.name for j in model.jets]

@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from verification.requirements import fmu_interface as fi
+
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "pd_hover_controller"
 START = np.array([0.0, 0.0, 5.0])  # [m] the suite's hover point
@@ -131,7 +132,8 @@ def test_example_conforms_and_is_valid(example_fmu, shipped_fmu, names):
     for group in ("lemma1", "qp", "rank", "inertia", "momentum"):
         assert not any(available[row] for row in fi.GROUPS[group]), group
     # the reference comes in as inputs (it has no built-in one and reports none); its own CoM error
-    assert not any(available[row] for row in fi.GROUPS["reference"]) and all(available[r] for r in fi.GROUPS["tracking"])
+    assert not any(available[row] for row in fi.GROUPS["reference"])
+    assert all(available[r] for r in fi.GROUPS["tracking"])
     assert fi.has_reference_inputs(example_fmu) and not fi.has_reference_inputs(shipped_fmu)
     na = fi.not_applicable(example_fmu)
     assert "qp_u1_<jet>" in na["INPUT-BOUNDS"] and "V_plus" in na["L1-CLOSED-LOOP"]
@@ -225,7 +227,8 @@ VARIANTS = {
                              [("required outputs u1_left_arm, u1_right_arm, u1_left_foot, u1_right_foot have unit "
                                "'N/s' = kg.m.s-2; expected 'N/s' = kg.m.s-3")]),
     "unit with a factor": (_redefine_unit("rad/s", factor="0.017453292519943295"),
-                           ["required inputs I_omega_B_x, I_omega_B_y, I_omega_B_z have unit 'rad/s' = 0.0174533·rad.s-1",
+                           [("required inputs I_omega_B_x, I_omega_B_y, I_omega_B_z have unit "
+                             "'rad/s' = 0.0174533·rad.s-1"),
                             "required inputs ds_torso_pitch", "required outputs u2_torso_pitch",
                             "reference inputs d_omega_d_x, d_omega_d_y, d_omega_d_z have unit 'rad/s'"]),
     "undefined unit": (_set_unit("T_left_foot", "lbf"),
@@ -352,8 +355,7 @@ def fly(fmu_path: Path, urdf, duration: float, roll0: float = 0.0) -> dict:
     CoM error [m] and rotation error [rad]."""
     import pinocchio as pin
 
-    from controller.frames import R_to_quat_xyzw
-    from controller.frames import attitude_to_R
+    from controller.frames import R_to_quat_xyzw, attitude_to_R
     from plant.dart_plant import JetPlant
 
     plant = JetPlant(urdf)

@@ -4,8 +4,8 @@ fixed-step algorithm steps every component from t_k with the inputs of t_k)."""
 
 from __future__ import annotations
 
-import zipfile
 import xml.etree.ElementTree as ET
+import zipfile
 
 import numpy as np
 import pytest

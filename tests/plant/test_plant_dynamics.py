@@ -153,4 +153,5 @@ def test_joints_stop_at_their_limits(urdf, mode):
     st = plant.state()
     assert worst <= 1e-6, f"a joint passed its upper limit by {worst}"
     for i in (j, k):
-        assert abs(st.s[i] - plant.s_upper[i]) < 1e-3 and abs(st.ds[i]) < 1e-3, (plant.joint_names[i], st.s[i], st.ds[i])
+        assert abs(st.s[i] - plant.s_upper[i]) < 1e-3 and abs(st.ds[i]) < 1e-3, \
+            (plant.joint_names[i], st.s[i], st.ds[i])

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
+from report_inputs import EXPLORATION, FMU_VALIDATION, STABLE_RANGE, fly, make_verdicts, with_lemma1_inputs
 
 from reports.trace import Trace
-from report_inputs import EXPLORATION, FMU_VALIDATION, STABLE_RANGE, fly, make_verdicts, with_lemma1_inputs
 
 
 @pytest.fixture(scope="session")
@@ -39,7 +39,8 @@ def fig2_runs() -> dict:
                         ("momentum-based", dict(c2=30.0)), ("momentum-based", dict(c2=55.0))):
         tr, _ = fly("chirp", 1.0, kind=kind, **gains)
         out[kind].append({"label": f"{kind} {gains}", "gains": gains, "t": tr["t"].tolist(),
-                          "frequency_hz": chirp_frequency(tr["t"]).tolist(), "rot_error_norm": tr["rot_error"].tolist()})
+                          "frequency_hz": chirp_frequency(tr["t"]).tolist(),
+                          "rot_error_norm": tr["rot_error"].tolist()})
     return {"runs": out, "note": "test input: 1 s of the chirp"}
 
 

@@ -24,7 +24,7 @@ def fly(scenario: str, duration: float, kind: str = "task-based", **gains) -> tu
     from controller.params import ControllerParams
     from controller.references import make_reference
     from verification.loops.closed_loop import run_closed_loop
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     ref = make_reference(scenario, I_P_G0)
     return run_closed_loop(urdf_path(), ref, ControllerParams(kind=kind, **gains), duration), ref
@@ -34,7 +34,7 @@ def with_lemma1_inputs(trace: Trace, reference) -> Trace:
     """A copy of ``trace`` with rows G_B_h_w, G_B_h_w_dot, omega_d_dot, assumptions_hold and meta
     G_B_I0, each added only if missing (closed_loop records some of them in later versions)."""
     from controller.model import RobotModel
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     tr = Trace(meta=copy.deepcopy(trace.meta), rows=dict(trace.rows))
     rows = tr.rows

@@ -9,12 +9,10 @@ import numpy as np
 import pytest
 from report_inputs import EXPLORATION, FMU_VALIDATION, STABLE_RANGE
 
-from reports.validation import SchemaError
-
-from reports.verdicts import validate_verdicts, verdicts_problems
-
 from reports.bundle import bundle_from_dict, bundle_problems, load_bundle, trace_problems, write_results
 from reports.trace import Trace
+from reports.validation import SchemaError
+from reports.verdicts import validate_verdicts, verdicts_problems
 
 
 @pytest.fixture(scope="module")
@@ -62,25 +60,28 @@ def _bad_verdicts(base, edit):
 
 VERDICT_CASES = {
     "status": (lambda v: v["requirements"][0].update(status="maybe"),
-               "verdicts.requirements[0] (TASK1-COM).status: expected one of 'pass', 'fail', 'info', 'error', 'n/a', got "
-               "str 'maybe'"),
+               "verdicts.requirements[0] (TASK1-COM).status: expected one of 'pass', 'fail', 'info', 'error', "
+               "'n/a', got str 'maybe'"),
     "passed-inconsistent": (lambda v: v.update(passed=True),
                             "verdicts.passed: is true but requirement(s) STABLE-RANGE have status 'fail' or 'error'"),
     "error-without-reason": (lambda v: v["requirements"][2].update(status="error"),
-                             "verdicts.requirements[2] (HOVER-DRIFT).reason: missing (required when status is 'error')"),
+                             "verdicts.requirements[2] (HOVER-DRIFT).reason: missing "
+                             "(required when status is 'error')"),
     "exit-code": (lambda v: v.update(exit_code=0), "verdicts.exit_code: expected 1 (from the statuses"),
     "seed-missing": (lambda v: v["provenance"].pop("seed"), "verdicts.provenance.seed: missing"),
     "duration": (lambda v: v["provenance"].update(duration_s=-1.0),
                  "verdicts.provenance.duration_s: expected a number >= 0.0, got float -1.0"),
     "evidence": (lambda v: v["requirements"][1].update(evidence="task1.npz"),
-                 "verdicts.requirements[1] (SV-JW).evidence: expected a list of file paths (strings), got str 'task1.npz'"),
+                 "verdicts.requirements[1] (SV-JW).evidence: expected a list of file paths (strings), "
+                 "got str 'task1.npz'"),
     "nan": (lambda v: v["requirements"][0].update(measured=float("nan")),
             "verdicts.requirements[0] (TASK1-COM).measured: expected a JSON value"),
     "duplicate": (lambda v: v["requirements"][1].update(id="TASK1-COM"),
                   "verdicts.requirements[1] (TASK1-COM).id: duplicate requirement id 'TASK1-COM'"),
     "unknown": (lambda v: v.update(verdict="ok"), "verdicts.verdict: unknown field"),
     "packages": (lambda v: v["provenance"].update(packages=3),
-                 "verdicts.provenance.packages: expected an object {name: version string} or a list of strings, got int 3"),
+                 "verdicts.provenance.packages: expected an object {name: version string} or a list of strings, "
+                 "got int 3"),
 }
 
 
@@ -116,7 +117,8 @@ BUNDLE_CASES = {
     "err-negative": (_set(["fig2", "runs", "momentum-based", 0, "rot_error_norm"], [-1.0] * 101),
                      "results.fig2.runs['momentum-based'][0].rot_error_norm: expected norms >= 0, got float -1.0"),
     "times-differ": (_set(["fig2", "runs", "task-based", 1, "t"], [0.005 + 0.01 * i for i in range(101)]),
-                     "results.fig2.runs['task-based'][1].t: expected the sample times of results.fig2.runs['task-based'][0].t"),
+                     "results.fig2.runs['task-based'][1].t: expected the sample times of "
+                     "results.fig2.runs['task-based'][0].t"),
     "grid-shape": (_set(["stable_range", "task_based", "stable"], [[True] * 6] * 6),
                    "results.stable_range.task_based.stable: expected shape (7, 6) (len(c0) rows x len(c1) columns)"),
     "grid-order": (_set(["stable_range", "momentum_based", "c2"], [10, 20, 30, 30, 50, 60, 70]),
@@ -128,13 +130,16 @@ BUNDLE_CASES = {
     "examples": (_set(["exploration", "examples_run"], "many"),
                  "results.exploration.examples_run: expected an integer, got str 'many'"),
     "worst-trace": (_set(["exploration", "worst_cases", 0, "trace"], "task9"),
-                    "results.exploration.worst_cases[0].trace: expected one of the trace labels (hover-momentum, task1), got 'task9'"),
+                    "results.exploration.worst_cases[0].trace: expected one of the trace labels "
+                    "(hover-momentum, task1), got 'task9'"),
     "reproduce": (_set(["exploration", "worst_cases", 0, "reproduce"], ""),
                   "results.exploration.worst_cases[0].reproduce: expected a non-empty string, got str ''"),
     "fmu-problems": (_set(["fmu_validation", "plant", "problems"], "none"),
-                     "results.fmu_validation['plant'].problems: expected a list of strings (empty when the FMU is valid)"),
+                     "results.fmu_validation['plant'].problems: expected a list of strings "
+                     "(empty when the FMU is valid)"),
     "trace-missing": (_set(["traces", "task2"], "task2.npz"), "results.traces['task2']: trace file "),
-    "schema": (_set(["schema"], "jetcub-results/9"), "results.schema: expected 'jetcub-results/1', got str 'jetcub-results/9'"),
+    "schema": (_set(["schema"], "jetcub-results/9"),
+               "results.schema: expected 'jetcub-results/1', got str 'jetcub-results/9'"),
     "unknown": (_set(["figures"], {}), "results.figures: unknown field"),
     "verdicts-file": (_set(["verdicts"], "nope.json"), "results.verdicts: file "),
 }

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from report_inputs import tiled
 
+from reports.bundle import ReportBundle, load_bundle
 from reports.html import MAX_POINTS, render_report, thin_indices
+from reports.trace import Trace
 from reports.validation import SchemaError
 from reports.verdicts import validate_verdicts
-from reports.bundle import ReportBundle, load_bundle
-from reports.trace import Trace
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +52,8 @@ def test_self_contained_single_file_under_10_MB(report):
     js = get_plotlyjs()
     assert page.count(js[:300]) == 1 and js in page  # plotly.js inlined, exactly once
     rest = page.replace(js, "")
-    assert not re.search(r'<script[^>]+src=|<link[^>]+href=|<img[^>]+src=|https?://(?!www\.w3\.org/)', rest)  # nothing fetched
+    # nothing fetched
+    assert not re.search(r'<script[^>]+src=|<link[^>]+href=|<img[^>]+src=|https?://(?!www\.w3\.org/)', rest)
     assert [p.name for p in path.parent.iterdir()] == ["report.html"]  # no temporary left
 
 

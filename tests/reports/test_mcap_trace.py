@@ -41,7 +41,8 @@ def test_the_suite_mcap_reads_back_as_its_trace(recorded, task1_full):
     d = (tr["rpy"] - task1_full["rpy"] + np.pi) % (2 * np.pi) - np.pi
     assert np.max(np.abs(d)) < 1e-12
     assert np.max(np.abs(tr["rot_error"] - task1_full["rot_error"])) < 1e-7  # arccos near 0 in the original
-    assert tr["assumptions_hold"].dtype == bool and np.array_equal(tr["assumptions_hold"], task1_full["assumptions_hold"])
+    assert tr["assumptions_hold"].dtype == bool
+    assert np.array_equal(tr["assumptions_hold"], task1_full["assumptions_hold"])
     assert tr.meta["scenario"] == "task1" and tr.meta["joint_names"] == task1_full.meta["joint_names"]
     assert any("rot_error derived" in n for n in notes) and not any("no channel" in n for n in notes)
 

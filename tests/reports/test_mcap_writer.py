@@ -13,8 +13,8 @@ from report_inputs import make_verdicts
 
 from reports.foxglove_layout import LAYOUT_PATH, build_layout, layout_json
 from reports.mcap_writer import THRUST_ARROW_M_PER_N, layout_path_for, write_mcap
-from reports.validation import SchemaError
 from reports.trace import Trace
+from reports.validation import SchemaError
 
 JSON_TOPICS = {"/state/base", "/state/com", "/state/momentum", "/state/joints", "/state/thrust", "/reference/com",
                "/reference/attitude", "/attitude", "/inputs", "/lemma1", "/feasibility", "/qp"}

@@ -66,6 +66,7 @@ def test_missing_or_bad_inputs_are_clear(results_dir, tmp_path):
     v = json.loads((d3 / "verdicts.json").read_text())
     v["requirements"][0]["status"] = "PASS"
     (d3 / "verdicts.json").write_text(json.dumps(v))
-    with pytest.raises(SchemaError, match=r"status: expected one of 'pass', 'fail', 'info', 'error', 'n/a', got str 'PASS'"):
+    with pytest.raises(SchemaError,
+                       match=r"status: expected one of 'pass', 'fail', 'info', 'error', 'n/a', got str 'PASS'"):
         render_from_dir(d3)
     assert not (d3 / "report.html").exists()

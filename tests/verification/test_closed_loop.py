@@ -11,7 +11,6 @@ from plant.dart_plant import PlantConfig
 from verification.loops.closed_loop import run_closed_loop
 
 
-
 @pytest.mark.parametrize("mode", ["ideal", "torque"])
 @pytest.mark.parametrize("kind", ["task-based", "momentum-based"])
 def test_hover_3s(urdf, kind, mode):

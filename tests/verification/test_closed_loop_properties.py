@@ -28,16 +28,23 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
+from controller.frames import axis_angle_to_R
 from controller.params import ControllerParams
 from controller.references import make_reference
 from plant.dart_plant import bounded_least_squares
 from reports.bundle import bundle_from_dict
 from reports.trace import Trace
-from verification.loops.cosim import run_cosim
-from verification.search.falsify import (TARGETS, case_inputs, closed_loop_measures, exploration_bundle,
-                                  exploration_traces, replay, run_falsify)
 from verification.lemma1.sampled import lemma1_steps
-from controller.frames import axis_angle_to_R
+from verification.loops.cosim import run_cosim
+from verification.search.falsify import (
+    TARGETS,
+    case_inputs,
+    closed_loop_measures,
+    exploration_bundle,
+    exploration_traces,
+    replay,
+    run_falsify,
+)
 from verification.search.strategies import gains, unit_vectors
 
 MAX_OFFSET = math.radians(15.0)

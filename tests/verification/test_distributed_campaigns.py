@@ -220,7 +220,8 @@ def test_split_searches_merge_the_same_on_every_backend(tmp_path):
     plan = falsify.plan_falsify(6, seed=9, horizon=0.4, shards=3)
     assert len({s.seed for s in plan}) == 3 and plan[0].seed == shard_seed(9, 0) != 9
     runs = {}
-    executors = {"local1": lambda: LocalExecutor(1, log=quiet), "local2": lambda: LocalExecutor(2, timeout=120, log=quiet),
+    executors = {"local1": lambda: LocalExecutor(1, log=quiet),
+                 "local2": lambda: LocalExecutor(2, timeout=120, log=quiet),
                  "localcluster2": lambda: DaskExecutor(None, 2, timeout=120, log=quiet)}
     for name, make in executors.items():
         with make() as ex:
@@ -233,7 +234,8 @@ def test_split_searches_merge_the_same_on_every_backend(tmp_path):
         runs[name] = dict(fal_cases=records(tmp_path / name / "falsify_cases.jsonl"), fal_worst=worst(fal),
                           exp_cases=[(c["property"], c["index"], c["case"], c["measures"]) for c in cases],
                           exp_worst={p: (i["worst"]["index"], i["worst"]["score"],
-                                         {k: (w["index"], w["value"], w["case"]) for k, w in i["worst_by_target"].items()})
+                                         {k: (w["index"], w["value"], w["case"])
+                                          for k, w in i["worst_by_target"].items()})
                                      for p, i in exp["properties"].items()})
     ref = runs["local1"]
     assert len(ref["fal_cases"]) == 6 and [r["shard"] for r in ref["fal_cases"]] == [0, 0, 1, 1, 2, 2]

@@ -1,7 +1,8 @@
-"""verification/pipeline/executor/ (the package) with real processes: a process pool, Dask LocalClusters and a separately
-started ``dask scheduler`` with two ``dask worker`` processes (subprocesses on 127.0.0.1, always
-terminated). Same results on every back-end, resumption after a SIGKILL of the client and after a
-lost scheduler, a killed worker, jobs that raise, hang or kill their worker, version checks.
+"""verification/pipeline/executor/ (the package) with real processes: a process pool, Dask
+LocalClusters and a separately started ``dask scheduler`` with two ``dask worker`` processes
+(subprocesses on 127.0.0.1, always terminated). Same results on every back-end, resumption after a
+SIGKILL of the client and after a lost scheduler, a killed worker, jobs that raise, hang or kill
+their worker, version checks.
 
 The tests that replace worker processes several times pass ``expected_versions=NO_CHECK``: a new
 worker reads the sources again, and a source file edited meanwhile in a working tree (correctly)

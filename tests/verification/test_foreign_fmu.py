@@ -151,7 +151,8 @@ def test_what_the_example_lacks_is_n_a_with_the_missing_outputs_named(foreign_ru
 def test_the_runs_record_the_plant_and_the_suites_reference_never_the_fmus_self_report(foreign_run):
     _, out = foreign_run
     tr = Trace.load(out / "traces" / "task3.npz")
-    assert tr.meta["foreign"] is True and tr.meta["reference_inputs"] is True and tr.meta["controller"] == "PdHoverController"
+    assert tr.meta["foreign"] is True and tr.meta["reference_inputs"] is True
+    assert tr.meta["controller"] == "PdHoverController"
     assert tr.meta["c0"] is None and tr.meta["c1"] is None and tr.meta["u1_max"] == 100.0
     # absent rows stay absent, each named by the outputs the FMU lacks
     for row, outputs in (("V", "V"), ("qp_status", "qp_status"), ("u1_qp", "qp_u1_<jet>"), ("G_B_I0", "G_B_I0_{")):
@@ -210,7 +211,6 @@ def test_the_shipped_fmu_through_the_foreign_master_equals_the_suites_master(sce
     start; the quaternion input)."""
     from controller.params import ControllerParams
     from controller.references import make_reference
-
     from verification.loops.cosim import run_cosim
     from verification.loops.foreign import run_foreign
     from verification.requirements.figures import scenario_figures

@@ -13,11 +13,10 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from verification.lemma1 import linear as la
 from controller.frames import quat_xyzw_to_R, so3_exp, so3_log
+from verification.lemma1 import linear as la
 from verification.lemma1.cases import uniform_rotation_from
 from verification.lemma1.model import ReducedCase, simulate
-
 
 
 def test_right_jacobian_inverse_against_finite_differences_of_log():

@@ -110,12 +110,12 @@ def snapshot(tmp_path_factory):
 
 
 _STATE = ("import json, sys; from pathlib import Path; from fmus.build import build_fmu; "
-          "from verification.robot.description import urdf_path; "
+          "from verification.robot.urdf import urdf_path; "
           "from verification.requirements.fmu_checks import state_verdict; "
           "out = Path(sys.argv[1]); build_fmu('controller', urdf_path(), out / 'fmus'); "
           "v = state_verdict(out, True); print(json.dumps({'status': v.status, 'measured': v.measured}))")
 _ORACLE = ("import json; from verification.requirements.oracles import plant_oracle, RATE_NAME; "
-           "from verification.robot.description import urdf_path; r = plant_oracle(urdf_path(), 2, 7); "
+           "from verification.robot.urdf import urdf_path; r = plant_oracle(urdf_path(), 2, 7); "
            "print(json.dumps({'passed': r['passed'], 'rate': r['worst_rate'], 'rest': r['worst']}))")
 
 
@@ -130,7 +130,7 @@ def _in_copy(snapshot, name, code, tmp_path, *args) -> dict:
 def test_fmu_state_passes_on_the_code(tmp_path):
     from fmus.build import build_fmu
     from verification.requirements.fmu_checks import state_verdict
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     build_fmu("controller", urdf_path(), tmp_path / "fmus")
     v = state_verdict(tmp_path, True)

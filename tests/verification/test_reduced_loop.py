@@ -12,14 +12,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from controller import frames as fr
 from controller.frames import quat_xyzw_to_R, skew
 from verification.lemma1 import cases as rc
 from verification.lemma1 import checks as rk
-from controller import frames as fr
 from verification.lemma1 import model as rm
 from verification.search.explore import replay, run_explore
 from verification.search.strategies import reduced_cases
-
 
 
 def test_quaternion_rate_is_the_body_kinematics_17a():

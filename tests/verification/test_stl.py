@@ -519,8 +519,10 @@ def _summaries(runs, names, sources=()):
 
 
 def _python_verdicts(tasks, traces):
-    return (checks.check_task_com(tasks, {}) + [checks.check_task_attitude(tasks, {}), checks.check_input_bounds(tasks, {}),
-            checks.check_thrust_limits(tasks, {})] + checks.check_rank_and_sv(traces, {}))
+    return (checks.check_task_com(tasks, {})
+            + [checks.check_task_attitude(tasks, {}), checks.check_input_bounds(tasks, {}),
+               checks.check_thrust_limits(tasks, {})]
+            + checks.check_rank_and_sv(traces, {}))
 
 
 @pytest.fixture(scope="module")

@@ -14,10 +14,9 @@ from hypothesis import strategies as st
 from scipy import stats
 
 from controller.frames import rotation_error_angle
-from verification.search import strategies as vs
 from verification.lemma1.cases import INERTIA_SCALE_RANGE, random_case, robot_inertia, uniform_rotation_from
 from verification.lemma1.model import ReducedCase
-
+from verification.search import strategies as vs
 
 
 def assert_rotation(R):

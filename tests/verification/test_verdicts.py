@@ -17,12 +17,12 @@ import pytest
 
 from controller.params import PAPER_AS_PRINTED, ControllerParams
 from controller.references import make_reference
+from verification.loops.closed_loop import run_closed_loop
+from verification.pipeline.campaign import Job, run_job, summarize
+from verification.pipeline.verify import guarded, write_junit
 from verification.requirements import campaigns as cc
 from verification.requirements import tasks as checks
-from verification.pipeline.campaign import Job, run_job, summarize
-from verification.loops.closed_loop import run_closed_loop
 from verification.requirements.registry import REQUIREMENTS, Verdict, error, verdicts_document
-from verification.pipeline.verify import guarded, write_junit
 
 PROV = {"git_commit": "x", "packages": {}, "fmu_sha256": {}, "seed": 1, "started": "now", "duration_s": 1.0}
 
@@ -137,7 +137,8 @@ def test_input_bounds_are_judged_on_the_qp_solution_against_the_paper(urdf, nomi
 def test_thrust_limits_fail_for_a_controller_that_believes_in_stronger_arm_jets(urdf, nominal):
     """THRUST-LIMITS: the controller's model says the arm jets give 200 N, the plant's give 130 N;
     in Task 3 the arm jets saturate, the commanded thrust passes the plant's T_max and the plant clips."""
-    from verification.robot.description import DEFAULT_JETS, RobotSpec, urdf_path
+    from verification.robot.spec import DEFAULT_JETS, RobotSpec
+    from verification.robot.urdf import urdf_path
 
     tasks, _ = nominal
     strong = RobotSpec(jets=tuple(dataclasses.replace(j, T_max=200.0) if "arm" in j.name else j for j in DEFAULT_JETS))
@@ -193,12 +194,14 @@ def test_fig2_passes_with_the_paper_gains_and_fails_with_a_sluggish_task_based_c
     v = cc.check_fig2(cc.fig2_summary(good))
     assert v.status == "pass", v.measured
     bad = [r for r in good if r["controller"] != "task-based"] + \
-        [run_job(Job("fig2", "task-based/0", "chirp", "task-based", 10.0, {"c0": 0.05, "c1": 0.05}, label="task-based"))]
+        [run_job(Job("fig2", "task-based/0", "chirp", "task-based", 10.0, {"c0": 0.05, "c1": 0.05},
+                     label="task-based"))]
     v = cc.check_fig2(cc.fig2_summary(bad))
     assert v.status == "fail" and v.n_violations > 0, v.measured
     v = cc.check_fig2(cc.fig2_summary([r for r in good if r["controller"] != "momentum-based+ff"]))
     assert v.status == "error"
-    broken = good + [run_job(Job("fig2", "task-based/9", "chirp", "task-based", 10.0, {"c0": -1.0}, label="task-based"))]
+    broken = good + [run_job(Job("fig2", "task-based/9", "chirp", "task-based", 10.0, {"c0": -1.0},
+                                 label="task-based"))]
     v = cc.check_fig2(cc.fig2_summary(broken))
     assert v.status == "error" and "raised" in v.reason
 
@@ -224,7 +227,8 @@ def test_paper_as_printed_and_ablation_report_runs_and_error_on_a_crashed_run():
     assert vs["PAPER-AS-PRINTED-TASK3"].status == "error" and "c0" in vs["PAPER-AS-PRINTED-TASK3"].reason
     from controller.params import PRINTED_OPTIONS
 
-    abl = [run_job(Job("ablation", f"task1/{o}", "task1", "task-based", 0.5, dict(f))) for o, f in PRINTED_OPTIONS.items()]
+    abl = [run_job(Job("ablation", f"task1/{o}", "task1", "task-based", 0.5, dict(f)))
+           for o, f in PRINTED_OPTIONS.items()]
     assert cc.check_ablation(abl).status == "info"
     assert cc.check_ablation(abl[:-1]).status == "error"  # an option missing
     assert cc.check_ablation([]).status == "error"
@@ -233,8 +237,9 @@ def test_paper_as_printed_and_ablation_report_runs_and_error_on_a_crashed_run():
 # --- analyses and FMUs ---------------------------------------------------------------------------
 
 def test_plant_oracle_fails_when_pinocchio_loads_a_different_robot(urdf):
-    from verification.robot.description import DEFAULT_JETS, RobotSpec, urdf_path
     from verification.pipeline.verify import oracle_verdict
+    from verification.robot.spec import DEFAULT_JETS, RobotSpec
+    from verification.robot.urdf import urdf_path
 
     assert oracle_verdict(2, 0).status == "pass"
     heavy = RobotSpec(jets=tuple(dataclasses.replace(j, mass=j.mass + 0.5) for j in DEFAULT_JETS))

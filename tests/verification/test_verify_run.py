@@ -11,10 +11,10 @@ import json
 import pytest
 
 from reports.verdicts import validate_verdicts
+from verification.cli import main
+from verification.pipeline import verify
 from verification.requirements import tasks as checks
 from verification.search import explore
-from verification.pipeline import verify
-from verification.cli import main
 
 
 def _broken(*_args, **_kw):
@@ -73,7 +73,8 @@ def test_quick_verify_writes_every_output_and_a_broken_check_is_an_error_with_ex
     v = validate_verdicts(doc)
     assert v.exit_code == 3 and not v.passed
     by = {r["id"]: r for r in doc["requirements"]}
-    assert by["INERTIA-DRIFT"]["status"] == "error" and "ZeroDivisionError: a checker bug" in by["INERTIA-DRIFT"]["reason"]
+    assert by["INERTIA-DRIFT"]["status"] == "error"
+    assert "ZeroDivisionError: a checker bug" in by["INERTIA-DRIFT"]["reason"]
     # the rest was measured: no other error (but the baseline comparison, which misses the figures
     # the broken check did not produce, and says which), and the landed controller's verdicts
     assert [r["id"] for r in doc["requirements"] if r["status"] == "error"] == ["INERTIA-DRIFT", "BASELINE-TASKS"]

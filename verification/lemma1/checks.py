@@ -18,10 +18,27 @@ import numpy as np
 
 from controller.frames import axis_angle_to_R
 from controller.references import make_reference
-from verification.lemma1.cases import (random_case, random_symmetric_unit, robot_inertia, uniform_rotation_from,
-                                       unit_vector_from)
-from verification.lemma1.model import (ATOL, FD_STEP, LOCAL_TOL, REFERENCES, RTOL, InertiaPath, ReducedCase, ReducedRun,
-                                       inertia_path_from_trace, numerical_dVdt, replace_case, simulate)
+from verification.lemma1.cases import (
+    random_case,
+    random_symmetric_unit,
+    robot_inertia,
+    uniform_rotation_from,
+    unit_vector_from,
+)
+from verification.lemma1.model import (
+    ATOL,
+    FD_STEP,
+    LOCAL_TOL,
+    REFERENCES,
+    RTOL,
+    InertiaPath,
+    ReducedCase,
+    ReducedRun,
+    inertia_path_from_trace,
+    numerical_dVdt,
+    replace_case,
+    simulate,
+)
 
 #: L1-REDUCED: V̇ ≤ VDOT_TOL · max(1, V) at every sample
 VDOT_TOL = 1e-9
@@ -351,7 +368,8 @@ def check_l1_local(rng: np.random.Generator, quick: bool = False, G_B_I_ref: np.
         nonlocal k
         axis = unit_vector_from(rng.uniform(), rng.uniform())
         case = ReducedCase(G_B_I0=I0, c0=c0c1[0], c1=c0c1[1], E0=axis_angle_to_R(axis, math.radians(ang)),
-                           reference=ref, R_d0=uniform_rotation_from(*rng.uniform(size=3)) if ref == "constant" else np.eye(3))
+                           reference=ref,
+                           R_d0=uniform_rotation_from(*rng.uniform(size=3)) if ref == "constant" else np.eye(3))
         if law:
             case = replace_case(case, **law)
         specs.append((k, case, group, float(ang)))
@@ -437,7 +455,7 @@ def robot_inertia_path(duration: float = 10.0, urdf=None) -> InertiaPath:
     from controller.model import RobotModel
     from controller.params import ControllerParams
     from verification.loops.closed_loop import run_closed_loop
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     urdf = urdf_path() if urdf is None else urdf
     trace = run_closed_loop(urdf, make_reference("task1"), ControllerParams(), duration,
@@ -493,7 +511,8 @@ def check_eq18a_inertia(rng: np.random.Generator, quick: bool = False, G_B_I_ref
         worst_vdot=max(r["max_vdot"] for r in rows), worst_vdot_ratio=max(r["max_vdot_ratio"] for r in rows),
         smallest_drift_ratio_with_positive_vdot=min(positive) if positive else None,
         robot_path_max_drift_ratio=(None if inertia_path is None else float(max(
-            np.linalg.norm(M - inertia_path.G_B_I[0]) for M in inertia_path.G_B_I) / np.linalg.norm(inertia_path.G_B_I[0]))),
+            np.linalg.norm(M - inertia_path.G_B_I[0]) for M in inertia_path.G_B_I)
+            / np.linalg.norm(inertia_path.G_B_I[0]))),
         robot_path_form_min_eig_ratio=path_form,
         horizon_s=t_final, by_variant=by_variant, runs=rows,
     )

@@ -240,7 +240,7 @@ class ReducedCase:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ReducedCase":
+    def from_dict(cls, d: dict) -> ReducedCase:
         return cls(**{k: (np.array(v) if isinstance(v, list) else v) for k, v in d.items()})
 
 
@@ -265,7 +265,7 @@ class ReducedRun:
     quat_norm_drift: float
     nfev: int
     segments: list = field(repr=False, default_factory=list)
-    loop: "ReducedLoop" = field(repr=False, default=None)
+    loop: ReducedLoop = field(repr=False, default=None)
 
     def state_at(self, t: float) -> np.ndarray:
         """Dense-output state y(t) of the segment containing t."""

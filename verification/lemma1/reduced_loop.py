@@ -5,6 +5,6 @@ from controller.frames import axis_angle_to_R, quat_rate  # noqa: F401
 from verification.lemma1.cases import *  # noqa: F401,F403
 from verification.lemma1.cases import GAIN_RANGE  # noqa: F401
 from verification.lemma1.checks import *  # noqa: F401,F403
-from verification.lemma1.checks import (_case_summary, _json_float, _rate_job)  # noqa: F401
+from verification.lemma1.checks import _case_summary, _json_float, _rate_job  # noqa: F401
 from verification.lemma1.model import *  # noqa: F401,F403
 from verification.lemma1.model import _arr  # noqa: F401

@@ -17,18 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.frames import R_to_quat_xyzw, rotation_error_angle
-from controller.frames import R_to_attitude
+from controller.frames import R_to_attitude, R_to_quat_xyzw, rotation_error_angle
 from controller.laws import FlightController, Measurement, RefPoint
 from controller.model import RobotModel
-from controller.posture import PostureSchedule
 from controller.params import ControllerParams
+from controller.posture import PostureSchedule
 from plant.dart_plant import JetPlant, PlantConfig, PlantDiverged
 from plant.sensors import Interface, InterfaceConfig
-
+from reports.atomic import atomic_write_text
 from reports.trace import Trace
-
-from verification.robot.description import atomic_write_text
 from verification.robot.trim import trim_posture
 
 #: thrust-only trim residual |A T − m g e3| [N, N m] above which the start posture is trimmed too

@@ -50,15 +50,17 @@ import numpy as np
 from controller.frames import R_to_quat_xyzw
 from controller.laws import Diagnostics
 from controller.params import ControllerParams
+from fmus.controller_fmu import DIAGNOSTICS, diagnostic_labels, parameter_values
 from plant.dart_plant import PlantConfig, PlantDiverged, PlantState
 from plant.sensors import Interface
-
 from reports.trace import Trace
-
-from fmus.controller_fmu import DIAGNOSTICS, diagnostic_labels, parameter_values
-
-from verification.loops.closed_loop import (finish_trace, loop_imperfections, loop_setup, record_imperfect_row,
-                                           record_row)
+from verification.loops.closed_loop import (
+    finish_trace,
+    loop_imperfections,
+    loop_setup,
+    record_imperfect_row,
+    record_row,
+)
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -89,10 +91,14 @@ class FmuInstance:
     FMU log messages collected in ``messages`` (and put into every FmuError)."""
 
     def __init__(self, fmu_path, instance_name: str = "instance"):
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-        from fmpy import calloc, free
+        from fmpy import calloc, extract, free, read_model_description
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
 
         self.path = Path(fmu_path)
         if not self.path.is_file():
@@ -232,7 +238,6 @@ def controller_parameters(model, params: ControllerParams, reference, orientatio
                           posture_schedule: bool = False) -> dict:
     """The controller FMU's parameter values {name: value} for a FlightController(model, params)
     flying ``reference`` (a controller.references.Reference: name, I_p_G0, rpy0)."""
-    from fmus.controller_fmu import parameter_values
 
     values = parameter_values(params, model)
     values.update(reference=reference.name, ref_default_rpy0=False, orientation_input=orientation_input,
@@ -257,10 +262,12 @@ class ControllerFmu(FmuInstance):
             self.initialize(values)
             self.orientation = orientation_input
             rotation = var_names("I_R_B", MAT3) if orientation_input == "matrix" else var_names("I_q_B", QUAT)
-            self._in = self.vars(var_names("I_p_B", XYZ) + rotation + var_names("I_v_B", XYZ) + var_names("I_omega_B", XYZ)
-                                 + var_names("s", J) + var_names("ds", J) + var_names("T", K))
+            self._in = self.vars(var_names("I_p_B", XYZ) + rotation + var_names("I_v_B", XYZ)
+                                 + var_names("I_omega_B", XYZ) + var_names("s", J) + var_names("ds", J)
+                                 + var_names("T", K))
             # the diagnostics: one output group per Diagnostics field (fmus.controller_fmu.DIAGNOSTICS)
-            diag = [(f, prefix, diagnostic_labels(labels, J, K), t, *rest) for f, prefix, labels, t, *rest in DIAGNOSTICS]
+            diag = [(f, prefix, diagnostic_labels(labels, J, K), t, *rest)
+                    for f, prefix, labels, t, *rest in DIAGNOSTICS]
             self._diag = {t: [e for e in diag if e[3] == t] for t in ("Real", "Integer", "Boolean")}
             names = {t: [n for e in entries for n in (var_names(e[1], e[2]) if e[2] else [e[1]])]
                      for t, entries in self._diag.items()}
@@ -357,7 +364,8 @@ class PlantFmu(FmuInstance):
                 state_names += var_names(f"jet_l_{k}", XYZ)
             self._out = self.vars(state_names)
             # the plant's own clip counters (the same attributes as JetPlant's)
-            self._clip_real = self.vars(var_names("thrust_clip_max", jet_names) + var_names("joint_clip_max", joint_names))
+            self._clip_real = self.vars(var_names("thrust_clip_max", jet_names)
+                                        + var_names("joint_clip_max", joint_names))
             self._clip_int = self.vars([f"thrust_clip_count_{k}" for k in jet_names]
                                        + [f"joint_clip_count_{j}" for j in joint_names] + ["rate_saturations"])
             # an imperfect loop's outputs (read when asked): the commanded thrust, the actual thrust's counters;

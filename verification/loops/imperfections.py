@@ -167,8 +167,8 @@ def loop_config(imperfection: dict, seed: int = 0, joint_mode: str = "ideal") ->
     own ValueError). Every magnitude 0: the perfect loop (nominal URDF, PlantConfig(), no interface)."""
     from plant.dart_plant import PlantConfig
     from plant.sensors import InterfaceConfig
-
-    from verification.robot.description import JetPerturbation, ModelPerturbation, RobotSpec, urdf_path
+    from verification.robot.spec import JetPerturbation, ModelPerturbation, RobotSpec
+    from verification.robot.urdf import urdf_path
 
     unknown = [k for k in imperfection if k not in BY_NAME and k != FLAMEOUT]
     if unknown:

@@ -33,10 +33,9 @@ import numpy as np
 from controller.params import ControllerParams
 from controller.references import make_reference
 from plant.dart_plant import PlantConfig
-
+from reports.atomic import atomic_path
 from verification.loops.closed_loop import loop_setup
 from verification.loops.cosim import MAT3, QUAT, XYZ, controller_parameters, var_names
-from reports.atomic import atomic_path
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -112,7 +111,8 @@ def write_loop_ssp(controller_fmu, plant_fmu, urdf, reference=None, params: Cont
         comp = SubElement(elements, "ssd:Component", name=name, source=f"resources/{path.name}",
                           type="application/x-fmu-sharedlibrary")
         connectors = SubElement(comp, "ssd:Connectors")
-        used = [(c, "output") for a, c, _, _ in conns if a == name] + [(c, "input") for _, _, b, c in conns if b == name]
+        used = ([(c, "output") for a, c, _, _ in conns if a == name]
+                + [(c, "input") for _, _, b, c in conns if b == name])
         for conn, kind in used:
             SubElement(SubElement(connectors, "ssd:Connector", name=conn, kind=kind), f"ssc:{md[name][conn].type}")
         SubElement(SubElement(comp, "ssd:ParameterBindings"), "ssd:ParameterBinding", source=f"resources/{name}.ssv")
@@ -120,14 +120,15 @@ def write_loop_ssp(controller_fmu, plant_fmu, urdf, reference=None, params: Cont
     for a, ca, b, cb in conns:
         SubElement(connections, "ssd:Connection", startElement=a, startConnector=ca, endElement=b, endConnector=cb)
     experiment = SubElement(root, "ssd:DefaultExperiment", startTime="0.0", stopTime=repr(float(duration)))
-    annotation = SubElement(SubElement(experiment, "ssd:Annotations"), "ssc:Annotation", type="com.opensimulationplatform")
+    annotation = SubElement(SubElement(experiment, "ssd:Annotations"), "ssc:Annotation",
+                            type="com.opensimulationplatform")
     SubElement(SubElement(annotation, "osp:Algorithm"), "osp:FixedStepAlgorithm",
                baseStepSize=repr(float(setup.params.period)))
     ssd = b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
 
     with atomic_path(out) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", ssd)
-        for name, path in fmus.items():
+        for path in fmus.values():
             z.write(path, f"resources/{path.name}")
         z.writestr("resources/controller.ssv",
                    _ssv("controller", ctrl_values, {k: md["controller"][k].type for k in ctrl_values}))
@@ -175,8 +176,7 @@ def build_loop(urdf=None, out_dir=None) -> list[Path]:
     """``jetcub fmu build``: both FMUs and the .ssp of the loop (Task 1) in ``out_dir``
     (default fmus/build); returns [controller FMU, plant FMU, SSP]."""
     from fmus.build import build_all
-
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     urdf = urdf or urdf_path()
     fmus = build_all(urdf, out_dir)

@@ -21,8 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from controller.paper import FIG2_EXPERIMENTS, STABLE_RANGES
-from verification.requirements.campaigns import (FIG2_CONTROLLERS, STABLE_COM_MAX, STABLE_ROT_MAX,
-                                                 STABLE_ROT_STRICT)
+from verification.requirements.campaigns import FIG2_CONTROLLERS, STABLE_COM_MAX, STABLE_ROT_MAX, STABLE_ROT_STRICT
 
 #: STABLE-RANGE grids, extending past the paper's ranges (30 < c0, c1 < 75; 20 < c2 < 60)
 STABLE_C0 = (10.0, 20.0, 30.0, 45.0, 60.0, 75.0, 100.0, 150.0)
@@ -72,10 +71,9 @@ def _run_job(job: Job) -> dict:
     from controller.params import ControllerParams
     from controller.references import make_reference
     from plant.dart_plant import PlantConfig
-
     from verification.loops.closed_loop import run_closed_loop
-    from verification.robot.description import urdf_path
     from verification.requirements.figures import DURATIONS
+    from verification.robot.urdf import urdf_path
 
     if job.foreign:
         from verification.pipeline.foreign import run_foreign_job
@@ -169,7 +167,8 @@ def plan(out_dir: Path, quick: bool, seed: int, controller_fmu: str | None = Non
     for i, g in enumerate(fig2_gains(seed, n_fig2)):
         for label, (kind, extra) in FIG2_CONTROLLERS.items():
             gains = {"c0": g["c0"], "c1": g["c1"]} if kind == "task-based" else {"c2": g["c2"]}
-            chirp_trace = str(out_dir / "traces" / "chirp.npz") if i == 0 and label == "task-based" else None  # REFERENCES
+            # REFERENCES
+            chirp_trace = str(out_dir / "traces" / "chirp.npz") if i == 0 and label == "task-based" else None
             jobs.append(Job("fig2", f"{label}/{i}", "chirp", kind, chirp_len, dict(gains, **extra), label=label,
                             save=chirp_trace))
     c0s, c1s, c2s = ((30.0, 75.0, 150.0), (30.0, 75.0, 150.0), (20.0, 60.0, 120.0)) if quick else \
@@ -177,7 +176,8 @@ def plan(out_dir: Path, quick: bool, seed: int, controller_fmu: str | None = Non
     scan_len = QUICK["stable"] if quick else None
     for c0 in c0s:
         for c1 in c1s:
-            jobs.append(Job("stable", f"task-based/{c0:g}/{c1:g}", "chirp", "task-based", scan_len, {"c0": c0, "c1": c1}))
+            jobs.append(Job("stable", f"task-based/{c0:g}/{c1:g}", "chirp", "task-based", scan_len,
+                            {"c0": c0, "c1": c1}))
     for c2 in c2s:
         jobs.append(Job("stable", f"momentum-based/{c2:g}", "chirp", "momentum-based", scan_len, {"c2": c2}))
     printed_len = QUICK["printed"] if quick else None

@@ -66,8 +66,7 @@ class NonConformingFmu(ValueError):
 def robot_names(urdf=None) -> tuple[list[str], list[str]]:
     """The robot's controlled joints and jets (the names the contract's variables carry)."""
     from controller.model import RobotModel
-
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     model = RobotModel(urdf or urdf_path())
     return list(model.joint_names), [j.name for j in model.jets]
@@ -138,10 +137,9 @@ def run_foreign_job(job: Job) -> dict:
     ``job.foreign`` branch): its summary, or ``{"rejected": why}`` when the FMU rejected the scenario."""
     from controller.references import make_reference
     from plant.dart_plant import PlantConfig
-
     from verification.loops.foreign import ScenarioRejected, run_foreign
     from verification.requirements.figures import DURATIONS
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     duration = DURATIONS[job.scenario] if job.duration is None else job.duration
     t0 = time.perf_counter()
@@ -158,7 +156,6 @@ def run_foreign_job(job: Job) -> dict:
 def plan_foreign(out_dir: Path, quick: bool, seed: int, fmu: Path, label: str, parameters) -> list[Job]:
     """Every job of a --controller-fmu run (module docstring); ``parameters``: the FMU's parameter names."""
     from controller.paper import FIG2_EXPERIMENTS
-
     from verification.pipeline.campaign import LAMBDA_M_TRADEOFF, QUICK, STABLE_C0, STABLE_C1
 
     out_dir, fmu = Path(out_dir), str(fmu)
@@ -175,7 +172,8 @@ def plan_foreign(out_dir: Path, quick: bool, seed: int, fmu: Path, label: str, p
     for i, g in enumerate(fig2_gains(seed, n_fig2)):
         if gains or i == 0:  # a controller without c0, c1: one (deterministic) run; the first one's Trace for
             # REFERENCES (traces/chirp.npz, as in jetcub's own run)
-            jobs.append(mine("fig2", f"{label}/{i}", "chirp", chirp_len, {"c0": g["c0"], "c1": g["c1"]} if gains else {},
+            jobs.append(mine("fig2", f"{label}/{i}", "chirp", chirp_len,
+                             {"c0": g["c0"], "c1": g["c1"]} if gains else {},
                              save=str(out_dir / "traces" / "chirp.npz") if i == 0 else None))
         for base, (kind, extra) in cc.FIG2_CONTROLLERS.items():
             if base != cc.SUBJECT:
@@ -240,9 +238,8 @@ class ForeignVerifyRun(VerifyRun):
     # --- the stages ------------------------------------------------------------------------
     def fmus(self) -> str:
         """The FMU copied into OUT/fmus/<sha>/; FMU-VALID (both validators on it), FMU-EQUIVALENT n/a."""
-        from verification.requirements.fmu_checks import check_fmu
-
         from reports.atomic import atomic_path
+        from verification.requirements.fmu_checks import check_fmu
 
         self.prog.note(f"checking the controller FMU {self.source.name}")
         sha = hashlib.sha256(self.source.read_bytes()).hexdigest()
@@ -412,6 +409,7 @@ def hover_summary(out_dir) -> str | None:
     figs = {f["id"]: f for f in r["figures"]}
     failed = [f["id"] for f in r["figures"] if f["status"] in ("fail", "error")]
     com, rot = figs.get("HOVER-COM", {}).get("measured"), figs.get("HOVER-ROT-RMS", {}).get("measured")
-    return (f"hover ({r['simulated_s']:.0f} s, not a registry requirement): {'FAIL ' + ', '.join(failed) if failed else 'PASS'}"
-            f" — CoM error max {1e3 * com:.3g} mm, rotation RMS {np.degrees(rot):.3g}°" if com is not None and rot is not None
-            else f"hover: {'FAIL ' + ', '.join(failed) if failed else 'PASS'}")
+    verdict = "FAIL " + ", ".join(failed) if failed else "PASS"
+    return (f"hover ({r['simulated_s']:.0f} s, not a registry requirement): {verdict}"
+            f" — CoM error max {1e3 * com:.3g} mm, rotation RMS {np.degrees(rot):.3g}°"
+            if com is not None and rot is not None else f"hover: {verdict}")

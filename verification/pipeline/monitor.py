@@ -56,7 +56,7 @@ def run_monitor(mcap: str | Path, spec_files=(), out_dir: str | Path | None = No
     that is no usable MCAP) before writing anything; OSError when the MCAP cannot be read."""
     from reports.mcap_trace import read_trace
 
-    started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     t0 = time.perf_counter()
     mcap = Path(mcap)
     files = list(spec_files) or [stl.PAPER_SPECS]
@@ -117,5 +117,6 @@ def print_monitor(doc: dict, out: Path) -> None:
         if rob:
             at = f" at t = {rob['t']:.2f} s" if rob.get("t") is not None else ""
             rho = f"  ρ = {rob['text']}{at} ({rob['spec']})"
-        print(f"  {r['status'].upper():<5} {r['id']:<24}{rho}" + (f"  [{r['reason'][:120]}]" if r.get("reason") else ""))
+        print(f"  {r['status'].upper():<5} {r['id']:<24}{rho}"
+              + (f"  [{r['reason'][:120]}]" if r.get("reason") else ""))
     print(f"wrote {out / 'verdicts.json'}, {out / 'report.html'}")

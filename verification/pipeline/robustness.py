@@ -28,8 +28,19 @@ import numpy as np
 
 from verification.loops.imperfections import AXES, BY_NAME, FLAMEOUT
 from verification.requirements.registry import Verdict, error
-from verification.search.margins import (STABLE, TASK_FIGURES, MarginSearch, failing_text, figure_value, judge,
-                                         make_job, replay_command, required_figures, run_margin_job, run_searches)
+from verification.search.margins import (
+    STABLE,
+    TASK_FIGURES,
+    MarginSearch,
+    failing_text,
+    figure_value,
+    judge,
+    make_job,
+    replay_command,
+    required_figures,
+    run_margin_job,
+    run_searches,
+)
 
 CONTROLLERS = ("task-based", "momentum-based")
 TASKS = ("task1", "task2", "task3")
@@ -120,7 +131,10 @@ class _Runs:
         if todo:
             if self.log:
                 self.log(f"robustness: {label}: {len(todo)} run(s)")
-            cost = (lambda j: (j.duration or 20.0) / (4.0 if j.stop_on else 1.0))
+
+            def cost(j):
+                return (j.duration or 20.0) / (4.0 if j.stop_on else 1.0)
+
             if self.executor is None:
                 out = [run_margin_job(j) for j in todo]
             else:
@@ -135,7 +149,8 @@ def run_robustness(plan: RobustnessPlan = FULL, seed: int = DEFAULT_SEED, execut
     t0 = time.perf_counter()
     runs = _Runs(executor, log=log)
     ctrls, tasks = plan.controllers, plan.tasks
-    nominal_jobs = {(c, t): make_job(t, c, {}, plan.duration, seed, "nominal", f"{c}/{t}") for c in ctrls for t in tasks}
+    nominal_jobs = {(c, t): make_job(t, c, {}, plan.duration, seed, "nominal", f"{c}/{t}")
+                    for c in ctrls for t in tasks}
     fault_jobs = {(c, j): make_job(plan.fault_task, c, {FLAMEOUT: (j, plan.fault_t)}, plan.duration, seed, "fault",
                                    f"{c}/{j}") for c in ctrls for j in plan.fault_jets}
     first = runs.fly(list(nominal_jobs.values()) + list(fault_jobs.values()), "perfect loop and flame-outs")
@@ -155,7 +170,7 @@ def run_robustness(plan: RobustnessPlan = FULL, seed: int = DEFAULT_SEED, execut
         flown = runs.fly([j for j in jobs if j is not None], "margin searches")
         it = iter(flown)
         out = []
-        for ((a, c, t), x), j in zip(ask, jobs):
+        for ((_a, c, t), _x), j in zip(ask, jobs):
             res = nominal[(c, t)] if j is None else next(it)
             ok, info = judge(res, need[(c, t)][0])
             info = dict(info, figures={f["id"]: f["measured"] for f in res.get("figures", [])
@@ -297,7 +312,8 @@ def _fault(plan, c, jet, job, res, nominal) -> dict:
     if fails:
         t_first, fid, f = fails[0]
         out.update(first_figure=fid, first_requirement=f["requirement"], first_t=t_first,
-                   first_text=f"{fid} {figure_value(f['measured'], f['unit'])} vs {figure_value(f['bound'], f['unit'])}")
+                   first_text=(f"{fid} {figure_value(f['measured'], f['unit'])} "
+                               f"vs {figure_value(f['bound'], f['unit'])}"))
     if task_fails:
         t_first, fid, f = task_fails[0]
         out.update(first_task_figure=fid, first_task_requirement=f["requirement"], first_task_t=t_first)
@@ -443,7 +459,8 @@ def margin_verdicts(doc: dict) -> list[Verdict]:
     return out + [combined_verdict(doc), fault_verdict(doc)]
 
 
-def guarded_margin_verdicts(plan: RobustnessPlan, seed: int, executor=None, log=None) -> tuple[list[Verdict], dict | None]:
+def guarded_margin_verdicts(plan: RobustnessPlan, seed: int, executor=None,
+                            log=None) -> tuple[list[Verdict], dict | None]:
     """Run the campaign and make its rows; a campaign that raised makes every row an error."""
     import traceback
 
@@ -478,7 +495,8 @@ def margins_bundle(doc: dict) -> dict:
                            "margin": ch.get("margin"), "first_fail": ch.get("first_fail"),
                            "failing": ch.get("failing") or ch.get("error") or "", "replay": ch.get("replay") or "",
                            "need": ch["need"], "missed": ch["missed"],
-                           "samples": [{"x": s["x"], "passed": s["passed"], "ratio": s["ratio"]} for s in ch["samples"]]})
+                           "samples": [{"x": s["x"], "passed": s["passed"], "ratio": s["ratio"]}
+                                       for s in ch["samples"]]})
         axes.append({"name": name, "rid": ax.rid, "title": ax.title, "symbol": ax.symbol, "unit": ax.unit,
                      "hi": d["hi"], "tol": d["tol"], "values": d["values"], "chains": chains})
     out = {"quick": bool(doc["plan"]["quick"]), "seed": doc["seed"], "plan": doc["plan"]["describe"],
@@ -486,8 +504,8 @@ def margins_bundle(doc: dict) -> dict:
     cm = doc.get("combined")
     if cm:
         out["combined"] = {"n": cm["n"], "axes_per_combo": cm["axes_per_combo"], "passed": cm["passed"],
-                           "rows": [{"controller": r["controller"], "magnitudes": r["magnitudes"], "passed": r["passed"],
-                                     "failing": r["failing"]} for r in cm["rows"]]}
+                           "rows": [{"controller": r["controller"], "magnitudes": r["magnitudes"],
+                                     "passed": r["passed"], "failing": r["failing"]} for r in cm["rows"]]}
     out["faults"] = [{k: f.get(k) for k in ("controller", "jet", "t_fault", "task", "bounded", "bounded_until",
                                             "first_requirement", "first_figure", "first_t", "first_task_figure",
                                             "first_task_t", "replay")} | {"error": f.get("error") or ""}
@@ -499,7 +517,7 @@ def write_robustness(out_dir: Path, doc: dict, verdicts: list[Verdict]) -> list[
     """DIR/margins.json (the campaign document) and DIR/margins.md (the rows as a table), atomically."""
     import json
 
-    from verification.robot.description import atomic_write_text
+    from reports.atomic import atomic_write_text
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -521,10 +539,11 @@ def margins_table(doc: dict) -> str:
         cells = []
         for c, t in cols:
             ch = d["chains"][f"{c}/{t}"]
-            v = {"margin": lambda: ax.fmt(ch["margin"]).split(" = ")[1],
-                 "holds": lambda: "≥ " + ax.fmt(ch["margin"]).split(" = ")[1],
-                 "fails-at-zero": lambda: "< " + ax.fmt(ch["first_fail"]).split(" = ")[1],
-                 "non-monotone": lambda: ax.fmt(ch["margin"]).split(" = ")[1] + " (not monotone)",
+            # the chosen lambda is called at once, in this iteration: no late binding of ax, ch
+            v = {"margin": lambda: ax.fmt(ch["margin"]).split(" = ")[1],  # noqa: B023
+                 "holds": lambda: "≥ " + ax.fmt(ch["margin"]).split(" = ")[1],  # noqa: B023
+                 "fails-at-zero": lambda: "< " + ax.fmt(ch["first_fail"]).split(" = ")[1],  # noqa: B023
+                 "non-monotone": lambda: ax.fmt(ch["margin"]).split(" = ")[1] + " (not monotone)",  # noqa: B023
                  "nothing-to-keep": lambda: "—"}.get(ch["status"], lambda: "error")()
             cells.append(v)
         rng = f"[0, {d['hi']:g}]" if d["values"] is None else "{" + ", ".join(f"{x:g}" for x in d["values"]) + "}"
@@ -554,8 +573,8 @@ def replay(spec: str, task: str, controller: str, duration: float | None, seed: 
     DIR/replay.npz (the Trace), DIR/replay.mcap and DIR/replay.json (its figures); its summary."""
     import json
 
+    from reports.atomic import atomic_write_text
     from verification.loops.imperfections import parse_spec
-    from verification.robot.description import atomic_write_text
     from verification.search.margins import fly, summarize_run
 
     job = make_job(task, controller, parse_spec(spec), duration, seed, "replay", spec)
@@ -590,9 +609,9 @@ def write_campaign(out_dir: Path, doc: dict, verdicts: list[Verdict]) -> list[Pa
     results.json (the bundle's margins section) and report.html."""
     import json
 
+    from reports.atomic import atomic_write_text
     from verification.pipeline.verify import _git_commit, _packages, suite_version
     from verification.requirements.registry import verdicts_document
-    from verification.robot.description import atomic_write_text
 
     out_dir = Path(out_dir)
     paths = write_robustness(out_dir, doc, verdicts)
@@ -634,7 +653,7 @@ def cli_robustness(args) -> int:
     from verification.pipeline.executor import executor_from_args
 
     plan = QUICK if args.quick else FULL
-    started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     progress = not args.no_progress
     log = (lambda msg: print(msg, file=sys.stderr, flush=True)) if progress else None
     with executor_from_args(args, out_dir=out, progress=progress) as ex:

@@ -58,14 +58,16 @@ def add_parsers(sub) -> None:
     exp.add_argument("--seed", type=int, default=0)
     exp.add_argument("--horizon", type=float, default=2.0, help="reduced-loop horizon [s] (default 2)")
     exp.add_argument("--property", action="append", choices=PROPERTIES, help="only this property (repeatable)")
-    exp.add_argument("--no-database", action="store_true", help="no example database (the run depends on the seed only)")
+    exp.add_argument("--no-database", action="store_true",
+                     help="no example database (the run depends on the seed only)")
     exp.add_argument("--shards", type=int, default=None, metavar="K",
                      help="independent searches per property (default: one per 25 examples)")
     exp.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
     add_executor_arguments(exp, what="searches")
 
-    fal = sub.add_parser("falsify", help="closed-loop falsification: the worst start attitude and gains for the built-in "
-                         "targets or for STL requirements (robustness); or: falsify replay FILE --line K, falsify bundle")
+    fal = sub.add_parser("falsify", help="closed-loop falsification: the worst start attitude and gains for the "
+                         "built-in targets or for STL requirements (robustness); or: falsify replay FILE --line K, "
+                         "falsify bundle")
     fal.add_argument("action", nargs="?", choices=("run", "replay", "bundle"),
                      help="run (default), replay one recorded case, or bundle (exploration + falsification, as verify)")
     fal.add_argument("file", nargs="?", metavar="FILE", help="replay: the falsify_cases.jsonl")

@@ -25,7 +25,6 @@ Exit code (CLI): 0 every requirement passes, 1 one fails, 2 usage/configuration 
 from __future__ import annotations
 
 import datetime as _dt
-import hashlib
 import json
 import math
 import subprocess
@@ -37,15 +36,21 @@ from pathlib import Path
 
 import numpy as np
 
-from verification.requirements import baselines, references
-from verification.requirements import campaigns as cc
-from verification.requirements import tasks as checks
+from reports.atomic import atomic_write_text
 from verification.pipeline.campaign import plan, run_job
 from verification.pipeline.executor import ExecutorError, make_executor, saved_files_exist
-from verification.requirements import stl_verdicts
-from verification.requirements.registry import (REQUIREMENTS, STL_REQUIREMENTS, SUITE_SPECS, Verdict, error, judged,
-                                                verdicts_document)
-from verification.robot.description import atomic_write_text
+from verification.requirements import baselines, references, stl_verdicts
+from verification.requirements import campaigns as cc
+from verification.requirements import tasks as checks
+from verification.requirements.registry import (
+    REQUIREMENTS,
+    STL_REQUIREMENTS,
+    SUITE_SPECS,
+    Verdict,
+    error,
+    judged,
+    verdicts_document,
+)
 
 PACKAGES = ("jetcub", "dartpy", "pin", "icub-models", "numpy", "scipy", "osqp", "fmpy", "pythonfmu", "control",
             "mcap", "foxglove-sdk", "hypothesis", "plotly")
@@ -156,7 +161,7 @@ class VerifyRun:
         self.out, self.quick, self.jobs, self.seed = out, quick, jobs, seed
         self.executor = executor  # every campaign of the run (verification.pipeline.executor)
         self.prog = Progress(progress)
-        self.started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        self.started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
         self.t0 = time.perf_counter()
         self.verdicts: list[Verdict] = []
         self.outputs_failed: list[str] = []
@@ -197,7 +202,8 @@ class VerifyRun:
             self.prog.note(f"{name} raised: {msg}")
         traces = {n: Trace.load(r["trace"]) for n, r in tasks.items() if r.get("trace")}
         evidence = {n: [str(Path(r["trace"]).relative_to(self.out))] for n, r in tasks.items() if r.get("trace")}
-        self.verdicts += guarded(("REFERENCES",), references.verify_references, traces, evidence, self.results, self.out)
+        self.verdicts += guarded(("REFERENCES",), references.verify_references, traces, evidence, self.results,
+                                 self.out)
         if failed:  # a task that raised: its verdicts are errors, with the reason
             why = "; ".join(f"{n}: {m}" for n, m in failed.items())
             for rid in ("TASK1-COM", "TASK2-COM", "TASK3-COM", "TASK-ATTITUDE", "INPUT-BOUNDS", "THRUST-LIMITS",
@@ -349,8 +355,7 @@ class VerifyRun:
             return mcaps
         try:
             from reports.mcap_writer import write_mcap
-
-            from verification.robot.description import urdf_path
+            from verification.robot.urdf import urdf_path
 
             urdf = urdf_path()
         except Exception as exc:  # noqa: BLE001
@@ -451,7 +456,6 @@ def mcap_channels(trace, user_specs: list) -> dict:
     /plant/clips (what the suite's specs read), /robustness/<spec id> (the running robustness of
     every spec, the suite's and the user's, that applies to the run)."""
     from reports.mcap_trace import monitor_channels
-
     from verification.requirements import stl
 
     return {**monitor_channels(trace), **stl.robustness_channels(list(SUITE_SPECS) + list(user_specs), trace)}
@@ -481,7 +485,7 @@ def reduced_loop_verdicts(rng, quick: bool, jobs: int, task1_trace=None, executo
 
 
 def _l1_reduced(rng, quick, kw) -> Verdict:
-    from verification.lemma1 import reduced_loop as rl
+    from verification.lemma1 import checks as rl
     r = rl.check_l1_reduced(rng, quick=quick, **kw)
     m = r.measured
     return _reduced("L1-REDUCED", r, (
@@ -490,7 +494,7 @@ def _l1_reduced(rng, quick, kw) -> Verdict:
 
 
 def _l1_local(rng, quick, kw) -> Verdict:
-    from verification.lemma1 import reduced_loop as rl
+    from verification.lemma1 import checks as rl
     r = rl.check_l1_local(rng, quick=quick, **kw)
     m = r.measured
     req = [x for x in m["runs"] if x["group"] == "required"]
@@ -509,11 +513,11 @@ def _l1_local(rng, quick, kw) -> Verdict:
 
 def _eq18a(rng, quick, kw, task1_trace) -> Verdict:
     from controller.model import RobotModel
+    from verification.lemma1 import checks as rl
+    from verification.lemma1.model import inertia_path_from_trace
+    from verification.robot.urdf import urdf_path
 
-    from verification.lemma1 import reduced_loop as rl
-    from verification.robot.description import urdf_path
-
-    path = rl.inertia_path_from_trace(task1_trace, RobotModel(urdf_path())) if task1_trace is not None else None
+    path = inertia_path_from_trace(task1_trace, RobotModel(urdf_path())) if task1_trace is not None else None
     r = rl.check_eq18a_inertia(rng, quick=quick, inertia_path=path, **kw)
     m = r.measured
     txt = (f"worst V̇ = {m['worst_vdot']:.3g} (V̇/max(1,V) {m['worst_vdot_ratio']:.3g}); first synthetic drift with "
@@ -545,7 +549,7 @@ def linear_verdict() -> Verdict:
 
 def oracle_verdict(n: int, seed: int, model_urdf=None) -> Verdict:
     from verification.requirements.oracles import plant_oracle
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     res = plant_oracle(urdf_path(), n, seed, model_urdf)
     tol = res.get("tolerances") or dict.fromkeys(res["max_abs_difference"], res["tolerance"])

@@ -132,7 +132,9 @@ def collect_figures(verdicts: list, results: list[dict]) -> dict[str, dict]:
                   "closed-loop")
         elif r["group"] == "fig2":
             F.add(C, f"fig2.{r['key']}.stable", r.get("stable"), "1", "flag")
-    d = lambda rid: by[rid].details if rid in by and by[rid].status != "error" else {}
+    def d(rid):
+        return by[rid].details if rid in by and by[rid].status != "error" else {}
+
     for task, per in d("THRUST-SATURATION").get("per_task", {}).items():
         for jet, s in per.items():
             F.add(T, f"{task}.{jet}.at_T_min", s.get("at_T_min"), "share", "share")
@@ -208,8 +210,8 @@ def load_baseline(path: Path) -> dict:
               (f.get("value") is None or isinstance(f.get("value"), _FLOAT_TYPES)) and
               all(isinstance(f.get(k), _FLOAT_TYPES) and f[k] >= 0 for k in ("rel_tol", "abs_tol")))
         if not ok:
-            raise ValueError(f"{path}: figure {name!r}: expected {{group: one of {sorted(BASELINE_GROUPS)}, value: number "
-                             f"or null, rel_tol >= 0, abs_tol >= 0}}, got {f!r}")
+            raise ValueError(f"{path}: figure {name!r}: expected {{group: one of {sorted(BASELINE_GROUPS)}, "
+                             f"value: number or null, rel_tol >= 0, abs_tol >= 0}}, got {f!r}")
     return doc
 
 
@@ -274,8 +276,8 @@ def baseline_verdicts(verdicts: list, results: list[dict], quick: bool, seed: in
     if base.get("seed") != seed:
         why = f"the baseline is the run of seed {base.get('seed')}; this run has seed {seed}"
         return [Verdict(rid, "n/a", f"not compared: {why}", reason=why) for rid in BASELINE_GROUPS]
-    return compare(base, collect_figures(verdicts, results), f"the baseline ({path.name}, commit "
-                                                            f"{str(base.get('reviewed', {}).get('git_commit', '?'))[:12]})")
+    commit = str(base.get("reviewed", {}).get("git_commit", "?"))[:12]
+    return compare(base, collect_figures(verdicts, results), f"the baseline ({path.name}, commit {commit})")
 
 
 def baseline_document(figures: dict[str, dict], quick: bool, seed: int, provenance: dict,

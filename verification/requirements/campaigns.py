@@ -11,7 +11,6 @@ import math
 import numpy as np
 
 from controller.paper import STABLE_RANGES
-
 from verification.requirements.registry import Verdict, error
 
 #: ours: a run is "stable" when it reaches its end without divergence or QP failure and neither
@@ -41,7 +40,8 @@ def _group(results: list[dict], group: str) -> tuple[list[dict], list[dict]]:
 
 
 def _errors_text(bad: list[dict]) -> str:
-    return "; ".join(f"{r['key']}: {r['error']}" for r in bad[:3]) + (f" (+{len(bad) - 3} more)" if len(bad) > 3 else "")
+    return ("; ".join(f"{r['key']}: {r['error']}" for r in bad[:3])
+            + (f" (+{len(bad) - 3} more)" if len(bad) > 3 else ""))
 
 
 def fig2_summary(results: list[dict], subject: str = SUBJECT) -> dict:
@@ -51,7 +51,8 @@ def fig2_summary(results: list[dict], subject: str = SUBJECT) -> dict:
     runs, bad = _group(results, "fig2")
     labels = (subject,) + tuple(k for k in FIG2_CONTROLLERS if k != SUBJECT)
     paper = [r for r in runs if r["controller"] in (subject, PAPER_BASELINE)]
-    out = {"n_runs": len(paper), "n_runs_all": len(runs), "errors": [{"key": r["key"], "error": r["error"]} for r in bad],
+    out = {"n_runs": len(paper), "n_runs_all": len(runs),
+           "errors": [{"key": r["key"], "error": r["error"]} for r in bad],
            "unstable": [r["key"] for r in paper if not r["stable"]],
            "unstable_strict": [r["key"] for r in paper if not r["stable_strict"]],
            "unstable_ff": [r["key"] for r in runs if r["controller"] == FF_BASELINE and not r["stable"]],
@@ -79,7 +80,8 @@ def fig2_summary(results: list[dict], subject: str = SUBJECT) -> dict:
         while w0 < t_end - 1e-9:
             m = (t >= w0) & (t < w0 + FIG2_WINDOW)
             out["windows"].append({"t0": w0, "t1": w0 + FIG2_WINDOW,
-                                   "means": {k: float(np.mean(v[m])) if m.any() else math.nan for k, v in series.items()}})
+                                   "means": {k: float(np.mean(v[m])) if m.any() else math.nan
+                                             for k, v in series.items()}})
             w0 += FIG2_WINDOW
         out["variance"] = {k: float(np.nanmean(c["var"][:n])) for k, c in out["controllers"].items()}
         out["variance_statement_reproduced"] = bool(out["variance"][subject] > out["variance"][PAPER_BASELINE])
@@ -122,12 +124,14 @@ def check_fig2(fig2: dict) -> Verdict:
     var = fig2["variance"]
     n_ff = per[FF_BASELINE]
     tumble = (f", {len(ff_bad)} of its {n_ff} runs tumble (first at t = {min(fig2['first_tumble_ff']):.1f} s)"
-              if ff_bad and fig2["first_tumble_ff"] else (f", {len(ff_bad)} of its {n_ff} runs unstable" if ff_bad else ""))
+              if ff_bad and fig2["first_tumble_ff"]
+              else (f", {len(ff_bad)} of its {n_ff} runs unstable" if ff_bad else ""))
     who = "the paper's two controllers" if sub == SUBJECT else f"{sub} and the paper's baseline"
     runs_per = (f"{per[sub]} runs per controller" if per[sub] == per[PAPER_BASELINE] else
                 f"{per[sub]} run(s) of {sub}, {per[PAPER_BASELINE]} per baseline")
     measured = (f"{n_runs - len(unstable)}/{n_runs} runs of {who} stable (< 90°; "
-                f"{n_runs - len(strict)}/{n_runs} under a 20° bound); window means: {sub} {rng(sub)}, paper's baseline {rng(PAPER_BASELINE)}, "
+                f"{n_runs - len(strict)}/{n_runs} under a 20° bound); window means: {sub} {rng(sub)}, "
+                f"paper's baseline {rng(PAPER_BASELINE)}, "
                 f"baseline with angular feed-forward {rng(FF_BASELINE)}, holding R_d(0) {rng(HOLD)}; {sub} lower "
                 f"than the paper's baseline in {sum(tb_vs_mb)}/{nw} windows and than the feed-forward baseline in "
                 f"{sum(tb_vs_ff)}/{nw}; the paper's baseline below holding R_d(0) in {sum(mb_vs_hold)}/{nw}, the "
@@ -136,7 +140,8 @@ def check_fig2(fig2: dict) -> Verdict:
                 f"wider for the task-based controller\" is {'' if fig2['variance_statement_reproduced'] else 'not '}"
                 f"reproduced ({runs_per})")
     if not meaningful:
-        measured += (f". The comparison proves nothing: no baseline that {'the task-based controller' if sub == SUBJECT else sub} "
+        measured += (". The comparison proves nothing: no baseline that "
+                     f"{'the task-based controller' if sub == SUBJECT else sub} "
                      "beats tracks better than holding still in every window")
     viol = [(w["t0"], w["means"][sub], w["means"][PAPER_BASELINE]) for w, ok_ in zip(W, tb_vs_mb) if not ok_]
     viol += [(w["t0"], w["means"][PAPER_BASELINE], w["means"][HOLD]) for w, ok_ in zip(W, mb_vs_hold) if not ok_]
@@ -199,7 +204,8 @@ def check_stable(stable: dict) -> Verdict:
     if c2min is not None and f"momentum-based/{c2min:g}" in lo_mb:
         below.append(f"c2 = {c2min:g}")
     mb_text = f", momentum-based {n_mb}/{len(stable['momentum_based'])}" if stable["momentum_based"] else ""
-    measured = (f"{stable['duration_s']:g} s chirp: {sub} {n_tb}/{len(tb)} grid points stable{mb_text}; unstable inside the paper's ranges: {', '.join(bad) or 'none'}; "
+    measured = (f"{stable['duration_s']:g} s chirp: {sub} {n_tb}/{len(tb)} grid points stable{mb_text}; "
+                f"unstable inside the paper's ranges: {', '.join(bad) or 'none'}; "
                 f"stable outside them: {len(lo_tb) + len(lo_mb)} points; unstable outside: "
                 f"{', '.join(stable['unstable_outside_paper_ranges']) or 'none'}")
     if below:
@@ -300,7 +306,7 @@ def tradeoff_rows(results: list[dict], task1: dict | None) -> list[dict]:
     rows = []
     runs = ([("default", task1)] if task1 and "lemma1" in task1 else []) + \
         [(r["key"], r) for r in results if r["group"] == "tradeoff" and "error" not in r and "lemma1" in r]
-    for key, r in runs:
+    for _key, r in runs:
         lm = r["gains"].get("lambda_m", ControllerParams().lambda_m)
         rms = next((f["measured"] for f in r["figures"] if f["id"] == "TASK1-ROT-RMS"), math.nan)
         rows.append({"lambda_m": lm, "duration_s": r["duration_s"], "coverage": r["lemma1"]["coverage"],

@@ -130,15 +130,12 @@ def verdicts(out: Path, quick: bool, info: dict) -> list:
     that raises makes its verdict an error (with the exception)."""
     import hashlib
 
-    import numpy as np
-
     from controller.params import ControllerParams
     from controller.references import make_reference
-
     from verification.loops.closed_loop import run_closed_loop
     from verification.loops.cosim import run_cosim
     from verification.requirements.registry import error
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     out = Path(out)
     try:
@@ -148,8 +145,8 @@ def verdicts(out: Path, quick: bool, info: dict) -> list:
         return [error("FMU-VALID", why), error("FMU-EQUIVALENT", why)]
     fmus = [p for p in paths if str(p).endswith(".fmu")]
     for p in fmus:
-        info[p.name] = {"path": str(Path(p).relative_to(out)), "sha256": hashlib.sha256(Path(p).read_bytes()).hexdigest(),
-                        "problems": []}
+        info[p.name] = {"path": str(Path(p).relative_to(out)),
+                        "sha256": hashlib.sha256(Path(p).read_bytes()).hexdigest(), "problems": []}
     try:
         problems = check_all(fmus)
     except Exception as exc:  # noqa: BLE001
@@ -277,7 +274,7 @@ def state_verdict(out: Path, quick: bool, urdf=None):
     import numpy as np
 
     from verification.requirements.registry import Verdict, error
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     cfmu = controller_fmu_path(out)
     if not cfmu.is_file():
@@ -311,7 +308,8 @@ def state_verdict(out: Path, quick: bool, urdf=None):
         if missing:
             parts.append("the saved state lacks " + ", ".join(missing))
     measured = (f"saved at step {k0} of Task 1 (t = {k0 * t:g} s), {n} steps compared (every output but the "
-                f"OSQP wall time): " + "; ".join(parts) + (f"; the state carries {', '.join(carried)}" if carried else ""))
+                f"OSQP wall time): " + "; ".join(parts)
+                + (f"; the state carries {', '.join(carried)}" if carried else ""))
     worst = max((v[2] for v in viol if isinstance(v[2], float)), default=0.0)
     return Verdict("FMU-STATE", "pass" if not viol else "fail", measured, worst, viol, len(viol),
                    [str(cfmu.relative_to(out))], {"k0": k0, "steps": n, "content": c})

@@ -38,7 +38,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from controller.references import REFERENCES
-
 from verification.loops.imperfections import AXES
 
 REAL, INTEGER, BOOLEAN, STRING = "Real", "Integer", "Boolean", "String"

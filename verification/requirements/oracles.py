@@ -16,7 +16,6 @@ import pinocchio as pin
 
 from controller.model import RobotModel
 from plant.dart_plant import JetPlant, PlantConfig
-
 from verification.requirements.registry import ORACLE_RATE_TOL as RATE_TOL
 from verification.requirements.registry import ORACLE_TOL as TOL
 

@@ -220,7 +220,8 @@ def check_task3(tr) -> _Checks:
     ok = c.add("speed throughout [km/h]", 3.6 * float(v[np.argmax(np.abs(v - FLIGHT_SPEED))]), 3.6 * FLIGHT_SPEED,
                dev <= VALUE_TOL)
     c.text.append(f"{3.6 * FLIGHT_SPEED:g} km/h throughout" if ok else
-                  f"speed {3.6 * v.min():.4g}-{3.6 * v.max():.4g} km/h (expected {3.6 * FLIGHT_SPEED:g} km/h throughout)")
+                  f"speed {3.6 * v.min():.4g}-{3.6 * v.max():.4g} km/h "
+                  f"(expected {3.6 * FLIGHT_SPEED:g} km/h throughout)")
     ok = _held(c, "pitch throughout [deg]", rpy[:, 1], FLIGHT_PITCH)
     c.text.append(f"pitch {_DEG(FLIGHT_PITCH):g}° throughout" if ok else
                   f"pitch {_DEG(rpy[:, 1].min()):.4g}..{_DEG(rpy[:, 1].max()):.4g}° (expected {_DEG(FLIGHT_PITCH):g}°)")

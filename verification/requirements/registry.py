@@ -21,12 +21,11 @@ import math
 from dataclasses import dataclass, field
 
 from controller.paper import JETCAT_MODELS
-
-from verification.requirements import stl
-from verification.requirements.figures import TASK2_RECOVERY
 from verification.loops.imperfections import AXES
 from verification.requirements import baselines as _baselines
 from verification.requirements import references as _references
+from verification.requirements import stl
+from verification.requirements.figures import TASK2_RECOVERY
 from verification.requirements.fmu_checks import STATE_STEPS
 
 STATUSES = ("pass", "fail", "info", "error", "n/a")
@@ -151,7 +150,8 @@ REQUIREMENTS += [Requirement(rid, f"Back-to-back with the reviewed run: {what}",
                              "ours (a reviewed run's figures, committed in verification/baselines/<mode>.json)",
                              "each figure |new − baseline| <= abs_tol + rel_tol·|baseline|, its tolerance in the file "
                              f"(closed loop rel {_baselines.TOLERANCES['closed-loop'][0]:g}, shares abs "
-                             f"{_baselines.TOLERANCES['share'][1]:g}, counts abs {_baselines.TOLERANCES['count'][1]:g}, "
+                             f"{_baselines.TOLERANCES['share'][1]:g}, "
+                             f"counts abs {_baselines.TOLERANCES['count'][1]:g}, "
                              f"analyses rel {_baselines.TOLERANCES['analysis'][0]:g})")
                  for rid, what in _baselines.BASELINE_GROUPS.items()]
 #: the robustness rows (verification.pipeline.robustness): findings under imperfections (info), the

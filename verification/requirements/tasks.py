@@ -16,10 +16,9 @@ import math
 import numpy as np
 
 from controller.paper import SV_JW_MEAN, U1_MAX, U2_MAX
-
 from verification.lemma1 import sampled as lemma1_loop
-from verification.requirements.registry import MAX_LISTED, RANK_TOL, SV3_MIN, Verdict, error, status_of_parts
 from verification.requirements.figures import ATTITUDE_RMS, TASK2_RECOVERY_START, absent_reason
+from verification.requirements.registry import MAX_LISTED, RANK_TOL, SV3_MIN, Verdict, error, status_of_parts
 
 TASKS = ("task1", "task2", "task3")
 #: ours: a jet "sits at" T_min / T_max within this band [N]; a joint at a limit within this of the
@@ -67,7 +66,8 @@ def check_task_com(tasks: dict, evidence: dict) -> list[Verdict]:
             value = rc["measured"]
         else:
             f = figs[0]
-            measured = f"largest CoM error {_mm(f['measured'])} over {res['simulated_s']:.1f} s (bound {_mm(f['bound'])})"
+            measured = (f"largest CoM error {_mm(f['measured'])} over {res['simulated_s']:.1f} s "
+                        f"(bound {_mm(f['bound'])})")
             value = f["measured"]
         if res["diverged"]:
             measured += f"; the plant diverged at t = {res['diverged']['t']:.2f} s"
@@ -340,5 +340,6 @@ def check_l1_coverage(traces: dict, evidence: dict, tradeoff: list[dict] | None 
         measured += ". λ_m trade-off on Task 1: " + ", ".join(
             f"λ_m = {r['lambda_m']:g}: coverage {100 * r['coverage']:.1f} %, CoM max {_mm(r['com_error_max'])}, "
             f"rot. RMS {math.degrees(r['rot_rms']):.3g}°" for r in tradeoff)
-    return Verdict(rid, "info", measured, min(p["coverage"] for p in per.values()), evidence=_evidence(evidence, traces),
+    return Verdict(rid, "info", measured, min(p["coverage"] for p in per.values()),
+                   evidence=_evidence(evidence, traces),
                    details={"per_task": per, "lambda_m_tradeoff": tradeoff or []})

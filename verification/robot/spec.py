@@ -21,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 
-
 SOURCE_MODEL = "iCubGazeboV2_5"
 
 #: Joints controlled by the flight controller, in the order used everywhere in jetcub

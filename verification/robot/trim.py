@@ -3,7 +3,7 @@
 ``python -m verification.robot.trim`` prints a posture in which hover is feasible with
 ``root_link`` level (roll = pitch = 0): the trim residual |A(q) T − m g e3| vanishes, every
 thrust axis points mostly upwards and the thrusts sit near chosen fractions of T_max.
-The result is pasted into :data:`verification.robot.description.HOME_POSTURE`.
+The result is pasted into :data:`verification.robot.spec.HOME_POSTURE`.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from controller.model import RobotModel
-
-from verification.robot.description import CONTROLLED_JOINTS, RobotSpec, generate_urdf_text, urdf_path
+from verification.robot.spec import CONTROLLED_JOINTS
+from verification.robot.urdf import urdf_path
 
 #: Joints the search may move, with the nominal value it is pulled towards [rad].
 NOMINAL = {

@@ -1,8 +1,8 @@
 """The robot description: iCub (``iCubGazeboV2_5`` from icub-models) with four jet engines.
 
-This module and :mod:`verification.robot.spec` are the single source of the robot. It turns the icub-models URDF plus a list of
-:class:`JetSpec` into ONE generated URDF file that both engines load (DART in ``plant/``,
-pinocchio in ``controller/``). Nothing else describes the robot: jets and the home posture
+This module and :mod:`verification.robot.spec` are the single source of the robot. It turns the
+icub-models URDF plus a list of :class:`JetSpec` into ONE generated URDF file that both engines
+load (DART in ``plant/``, pinocchio in ``controller/``). Nothing else describes the robot: jets and the home posture
 travel inside that file, in a ``<jetcub>`` extension element that URDF parsers ignore::
 
     <jetcub version="1">
@@ -48,8 +48,14 @@ import numpy as np
 from controller.frames import R_to_rpy, rpy_to_R
 from reports.atomic import atomic_write_text
 from verification.robot import spec as spec_module
-from verification.robot.spec import (CONTROLLED_JOINTS, FIXED_JOINTS, KEPT_FRAMES, SOURCE_MODEL, ModelPerturbation,
-                                     RobotSpec)
+from verification.robot.spec import (
+    CONTROLLED_JOINTS,
+    FIXED_JOINTS,
+    KEPT_FRAMES,
+    SOURCE_MODEL,
+    ModelPerturbation,
+    RobotSpec,
+)
 
 
 def _source_urdf() -> tuple[Path, str]:
@@ -94,7 +100,8 @@ def generate_urdf_text(spec: RobotSpec, source_text: str) -> str:
     revolute = {j.get("name") for j in joints if j.get("type") in ("revolute", "continuous", "prismatic")}
     expected = set(CONTROLLED_JOINTS) | set(FIXED_JOINTS)
     if revolute != expected:
-        raise ValueError(f"source URDF {SOURCE_MODEL}: movable joints {sorted(revolute ^ expected)} differ from expected")
+        raise ValueError(f"source URDF {SOURCE_MODEL}: movable joints {sorted(revolute ^ expected)} "
+                         "differ from expected")
 
     jet_mounts = _jet_mounts(spec, links, parent_of)  # before anything is removed
     _freeze_and_strip(root, joints, links)  # 1., 2.
@@ -170,7 +177,8 @@ def _remove_massless_leaves(root: ET.Element, links: dict, parent_of: dict, chil
     while changed:
         changed = False
         for name, link in list(links.items()):
-            if link.find("inertial") is None and not children.get(name) and name not in KEPT_FRAMES and name in parent_of:
+            if (link.find("inertial") is None and not children.get(name) and name not in KEPT_FRAMES
+                    and name in parent_of):
                 j = parent_of.pop(name)
                 root.remove(link)
                 root.remove(j)

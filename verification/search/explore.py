@@ -4,7 +4,7 @@
 the search towards the worst cases:
 
 - ``L1-REDUCED``: a reduced-loop case (verification.search.strategies.reduced_cases) simulated over
-  ``horizon`` seconds; the property is the L1-REDUCED check of verification.lemma1.reduced_loop
+  ``horizon`` seconds; the property is the L1-REDUCED check of verification.lemma1.checks
   (V̇ ≤ 1e-9·max(1, V), (22) = (23), V̇ = dV/dt); targets: the Lemma 1 margin max V̇/V over the
   samples where V is resolved (maximised: towards V̇ ≥ 0; the case's score), max V̇/max(1, V),
   and log10 of the (22)/(23) disagreement.
@@ -48,11 +48,14 @@ from pathlib import Path
 
 import numpy as np
 
-from verification.lemma1.reduced_loop import ReducedCase, l1_margins, l1_violations, robot_inertia, rounding_floors, simulate
+from reports.atomic import atomic_write_text
+from verification.lemma1.cases import robot_inertia
+from verification.lemma1.checks import l1_margins, l1_violations, rounding_floors
+from verification.lemma1.model import ReducedCase, simulate
+
 # the bounds of RANK-A-BBAR (σ_6/σ_1 of [A B̄]) and SV-JW (σ_3 of J̄_ω^s): one home, the registry
 from verification.requirements.registry import RANK_TOL as RANK_RATIO_MIN
 from verification.requirements.registry import SV3_MIN as SV_JW_MIN
-from reports.atomic import atomic_write_text
 from verification.search.split import MapFn, check_shards, serial_map, shard_seed, shard_sizes
 
 PROPERTIES = ("L1-REDUCED", "RANK")
@@ -93,7 +96,7 @@ def evaluate_lemma1(case: ReducedCase, horizon: float, sample_dt: float = 0.02) 
     m, arrays = l1_margins(run)
     viol = l1_violations(run, arrays, 0)
     # the exploration margin: max V̇/V over the samples where V is resolved (V > 1e3 δV, see
-    # reduced_loop.rounding_floors); scale-free, so a zero-error case (V ≡ 0 to rounding) is not
+    # checks.rounding_floors); scale-free, so a zero-error case (V ≡ 0 to rounding) is not
     # mistaken for the worst one. -1e9 when no sample is resolved.
     dV, _, _ = rounding_floors(run)
     res = run.V > 1e3 * dV
@@ -112,7 +115,7 @@ def _controller():
         from controller.laws import FlightController
         from controller.model import RobotModel
         from controller.params import ControllerParams
-        from verification.robot.description import urdf_path
+        from verification.robot.urdf import urdf_path
 
         model = RobotModel(urdf_path())
         _CTRL["model"], _CTRL["ctrl"] = model, FlightController(model, ControllerParams())
@@ -266,8 +269,8 @@ def merge_explore(out_dir, plan: list[ExploreShard], results: list[dict], n_exam
             for r in res["records"]:
                 k = len(lines) + 1
                 n += 1
-                rec = dict(property=prop, index=k, case=r["case"], measures=r["measures"], passed=r["measures"]["passed"],
-                           score=r["score"], command=_command(cases_path, k))
+                rec = dict(property=prop, index=k, case=r["case"], measures=r["measures"],
+                           passed=r["measures"]["passed"], score=r["score"], command=_command(cases_path, k))
                 if prop == "L1-REDUCED":
                     rec["horizon_s"] = horizon
                 lines.append(json.dumps(rec) + "\n")

@@ -125,8 +125,7 @@ _MODEL = {}
 def _urdf_and_model():
     if not _MODEL:
         from controller.model import RobotModel
-
-        from verification.robot.description import urdf_path
+        from verification.robot.urdf import urdf_path
 
         urdf = urdf_path()
         _MODEL["urdf"], _MODEL["model"] = urdf, RobotModel(urdf)
@@ -149,7 +148,7 @@ def case_inputs(axis, angle: float, c0: float, c1: float, horizon: float = 2.0, 
 
 def start_attitude(inputs: dict, I_R_d: np.ndarray) -> np.ndarray:
     """I_R_B(0) = R_off I_R_d, R_off = exp(angle S(axis)) (offset in the inertial frame)."""
-    from verification.lemma1.reduced_loop import axis_angle_to_R
+    from controller.frames import axis_angle_to_R
 
     return axis_angle_to_R(np.asarray(inputs["axis"], dtype=float), inputs["angle_rad"]) @ I_R_d
 
@@ -364,14 +363,14 @@ def _hypothesis_search(shard: FalsifyShard) -> list[dict]:
 
 def _psy_taliro_search(shard: FalsifyShard) -> list[dict]:
     """psy-taliro's dual annealing (scipy's, no local search) over (u, v) -> the offset axis
-    (reduced_loop.unit_vector_from's map), the angle and the gains, minimising min over the requirements
+    (cases.unit_vector_from's map), the angle and the gains, minimising min over the requirements
     of ρ (clipped to ±1e12); exactly ``n_cases`` runs."""
     try:
         import staliro
         from staliro.optimizers import DualAnnealing
     except ImportError as exc:
         raise RuntimeError("--engine psy-taliro needs the psy-taliro package (pip install psy-taliro)") from exc
-    from verification.lemma1.reduced_loop import GAIN_RANGE, unit_vector_from
+    from verification.lemma1.cases import GAIN_RANGE, unit_vector_from
 
     records: list[dict] = []
 
@@ -500,7 +499,8 @@ def merge_falsify(out_dir, plan: list[FalsifyShard], results: list[dict], seed, 
                  trace_files={wc["trace"]: f"{wc['trace']}.npz" for wc in worst_cases},
                  worst_replayed_identically=identical)
     if stl is not None:
-        stats["stl"] = dict(stl.describe(), by_requirement={r: requirement_summary(records, r) for r in stl.requirements})
+        stats["stl"] = dict(stl.describe(),
+                            by_requirement={r: requirement_summary(records, r) for r in stl.requirements})
     atomic_write_text(out / "falsify_summary.json", json.dumps(dict(summary, details=stats), indent=1))
     return summary
 
@@ -511,7 +511,8 @@ def requirement_summary(records: list[dict], req: str) -> dict:
     ms = [(r["index"], r["measures"]["stl"][req]) for r in records]
     rated = [(rho_value(m), i, m) for i, m in ms if rho_value(m) is not None]
     out = dict(cases=len(ms), violated=sum(m["status"] == "fail" for _, m in ms),
-               passed=sum(m["status"] == "pass" for _, m in ms), not_measured=sum(m["status"] == "error" for _, m in ms))
+               passed=sum(m["status"] == "pass" for _, m in ms),
+               not_measured=sum(m["status"] == "error" for _, m in ms))
     if rated:
         _, i, m = min(rated, key=lambda x: (x[0], x[1]))
         out.update(min_rho=m["rho"], min_rho_text=m["rho_text"], min_rho_case=i, min_rho_spec=m["spec"],

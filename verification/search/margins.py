@@ -228,7 +228,6 @@ def _stopper(job: MarginJob):
     if not job.stop_on:
         return None
     from controller.paper import COM_ERROR_BOUND, TASK2_COM_PEAK
-
     from verification.requirements.campaigns import STABLE_COM_MAX, STABLE_ROT_MAX
     from verification.requirements.figures import TASK2_RECOVERY_START
 
@@ -274,7 +273,6 @@ def fly(job: MarginJob, record_links: bool = False, full: bool = False):
     ``full``: fly to the end even where ``job.stop_on`` would stop it (a replay)."""
     from controller.params import ControllerParams
     from controller.references import make_reference
-
     from verification.loops.closed_loop import run_closed_loop
     from verification.requirements.figures import DURATIONS
 

@@ -7,14 +7,14 @@
 - :func:`gains`: (c0, c1) of (18a) within a range (default the paper's [30, 75]);
 - :func:`postures_near_home`: joint positions s [rad] near the model's home posture, strictly
   inside the joint limits;
-- :func:`reduced_cases`: a :class:`verification.lemma1.reduced_loop.ReducedCase` (the L1-REDUCED
+- :func:`reduced_cases`: a :class:`verification.lemma1.model.ReducedCase` (the L1-REDUCED
   property's input);
 - :func:`flight_states`: a robot state near home (posture, attitude, velocities, thrusts) as the
   controller's ``Measurement`` fields, for the rank properties.
 
 The numeric maps from drawn numbers to objects are the ones the seeded numpy checks use
-(``verification.lemma1.reduced_loop``: ``uniform_rotation_from``, ``unit_vector_from``,
-``axis_angle_to_R``, ``inertia_near``), so both explore the same sets.
+(``verification.lemma1.cases``: ``uniform_rotation_from``, ``unit_vector_from``,
+``inertia_near``; ``controller.frames.axis_angle_to_R``), so both explore the same sets.
 """
 
 from __future__ import annotations
@@ -25,8 +25,18 @@ import math
 import numpy as np
 from hypothesis import strategies as st
 
-from verification.lemma1.reduced_loop import (GAIN_RANGE, INERTIA_MAX_TILT, INERTIA_SCALE_RANGE, REDUCED_MAX_INITIAL, REFERENCES,
-                           ReducedCase, axis_angle_to_R, inertia_near, uniform_rotation_from, unit_vector_from)
+from controller.frames import axis_angle_to_R
+from verification.lemma1.cases import (
+    GAIN_RANGE,
+    INERTIA_MAX_TILT,
+    INERTIA_SCALE_RANGE,
+    inertia_near,
+    uniform_rotation_from,
+    unit_vector_from,
+)
+from verification.lemma1.checks import REDUCED_MAX_INITIAL
+from verification.lemma1.model import REFERENCES, ReducedCase
+
 
 @contextlib.contextmanager
 def process_independent_draws():

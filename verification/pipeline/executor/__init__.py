@@ -83,7 +83,7 @@ Workers need jetcub and the same dependencies (Dask)
     ``client.register_plugin(distributed.PipInstall(["/shared/dist/jetcub-0.1.0-py3-none-any.whl"],
     restart_workers=True))`` (the dependencies must already be there: DART and pinocchio are
     binary wheels). ``client.upload_file`` of a zip does not work for jetcub: the robot model
-    reads its own source file (``verification.robot.description.urdf_path``), which a zip import cannot. Either
+    reads its own source file (``verification.robot.urdf.urdf_path``), which a zip import cannot. Either
     way, :class:`DaskExecutor` checks at connect time that every worker has the client's
     :func:`environment_versions` (jetcub's version and source hash, numpy, dartpy, pin, osqp,
     scipy, fmpy, pythonfmu, dask, distributed, Python) — :func:`check_worker_versions`, through

@@ -132,7 +132,7 @@ class Executor:
     def mapper(self, label: str = "campaign", *, progress: Callable[[CampaignProgress], None] | bool | None = None,
                reusable: Callable[[Any, Any], bool] | None = None) -> Callable[[Callable, Iterable], list]:
         """A drop-in for the built-in ``map`` (``map_fn(fn, items) -> list``, e.g. the ``map_fn`` of
-        verification.lemma1.reduced_loop's checks and of the searches) that runs on this executor:
+        verification.lemma1.checks's checks and of the searches) that runs on this executor:
         stored and resumable like :meth:`map`, one progress line per call named ``label``
         (``progress`` as :meth:`map`'s; None: the executor's choice). An error result (a job that raised, timed out or
         killed its worker) raises :class:`JobFailedError` naming the first one, as the built-in map

@@ -175,14 +175,14 @@ class DaskExecutor(Executor):
                 except queue.Empty:
                     tracker.tick()
                     if client.status not in ("running", "connecting", "newly-created"):
-                        raise SchedulerLostError(self._lost(f"the Dask client is {client.status}", remaining))
+                        raise SchedulerLostError(self._lost(f"the Dask client is {client.status}", remaining)) from None
                     if client.scheduler_info().get("workers"):
                         no_workers_since = None
                     elif no_workers_since is None:
                         no_workers_since = time.monotonic()
                     elif time.monotonic() - no_workers_since > self.connect_timeout:
                         raise ExecutorError(self._lost(f"no worker has been connected for {self.connect_timeout:g} s",
-                                                       remaining, head="no Dask worker left"))
+                                                       remaining, head="no Dask worker left")) from None
                     continue
                 if kind == "start":
                     if x in by_index and x not in finished:

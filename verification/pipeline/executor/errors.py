@@ -21,7 +21,8 @@ class WorkerEnvironmentError(ExecutorError):
                     "the finished jobs are stored)")
         super().__init__(
             f"{len(workers)} worker(s) do not run the client's environment (every worker needs the same "
-            "jetcub sources and package versions; see verification/pipeline/executor/__init__.py):\n" + "\n".join(lines) + hint)
+            "jetcub sources and package versions; see verification/pipeline/executor/__init__.py):\n"
+            + "\n".join(lines) + hint)
 
 
 class SchedulerLostError(ExecutorError):

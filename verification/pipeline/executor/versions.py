@@ -97,7 +97,7 @@ def code_version(env: dict[str, str] | None = None) -> str:
 def urdf_digest(path: str | os.PathLike | None = None) -> str:
     """SHA-256 of the robot URDF's content (default: the generated default robot)."""
     if path is None:
-        from verification.robot.description import urdf_path
+        from verification.robot.urdf import urdf_path
 
         path = urdf_path()
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()

@@ -68,7 +68,8 @@ def parse_catalog(text: str, where: str = "catalog") -> list[Mutant]:
         missing = [f for f in _FIELDS if f not in e]
         extra = sorted(set(e) - set(_FIELDS))
         if missing or extra:
-            problems.append(f"{label}: missing fields {missing}, unknown fields {extra}; expected exactly {list(_FIELDS)}")
+            problems.append(f"{label}: missing fields {missing}, unknown fields {extra}; "
+                            f"expected exactly {list(_FIELDS)}")
             continue
         bad = [f for f in _FIELDS if not isinstance(e[f], str) or (f != "replacement" and not e[f])]
         if bad:

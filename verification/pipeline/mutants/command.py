@@ -43,7 +43,8 @@ EXIT_OK, EXIT_SURVIVOR, EXIT_USAGE, EXIT_ERROR = 0, 1, 2, 3
 
 def add_parser(sub) -> None:
     p = sub.add_parser("mutants", help="seeded faults: the suite on each, the kill matrix and the mutation score")
-    p.add_argument("--quick", action="store_true", help="each run is `jetcub verify --quick` (default: the full verify)")
+    p.add_argument("--quick", action="store_true",
+                   help="each run is `jetcub verify --quick` (default: the full verify)")
     p.add_argument("--only", metavar="NAME,...", help="only these mutants (comma-separated catalog names)")
     p.add_argument("--out", metavar="DIR", default="out/mutants", help="output directory (default out/mutants)")
     p.add_argument("--list", action="store_true", help="list the catalog (name, file, what it models) and exit")

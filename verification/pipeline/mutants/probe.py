@@ -45,7 +45,7 @@ def _numeric(rows: dict) -> dict[str, np.ndarray]:
 
 def _controller_fmu(tmp: Path) -> Path:
     from fmus.build import build_fmu
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     return Path(build_fmu("controller", urdf_path(), tmp))
 
@@ -54,7 +54,7 @@ def _loop(scenario: str, seconds: float, fmu: bool) -> dict[str, np.ndarray]:
     from controller.params import ControllerParams
     from controller.references import make_reference
     from verification.loops.closed_loop import run_closed_loop
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     ref = make_reference(scenario)
     if not fmu:
@@ -80,7 +80,7 @@ def _reference(scenario: str) -> dict[str, np.ndarray]:
 
 def _fmu_state() -> dict[str, np.ndarray]:
     from verification.requirements.fmu_checks import state_rollback
-    from verification.robot.description import urdf_path
+    from verification.robot.urdf import urdf_path
 
     with tempfile.TemporaryDirectory(prefix="jetcub-probe-") as tmp:
         r = state_rollback(_controller_fmu(Path(tmp)), urdf_path(), quick=True)

@@ -366,8 +366,9 @@ def run_campaign(mutants: list[Mutant], suite: Suite, out_dir: str | Path, execu
     return {
         "schema": "jetcub-mutants/1", "suite": suite.name, "suite_argv": list(suite.argv),
         "summary": matrix,
-        "baseline": {"out_dir": str(Path(baseline["out_dir"]).relative_to(out)) if Path(baseline["out_dir"]).is_relative_to(out)
-                     else baseline["out_dir"], "wall_s": baseline["wall_s"], "exit_code": baseline["exit_code"],
+        "baseline": {"out_dir": (str(Path(baseline["out_dir"]).relative_to(out))
+                                 if Path(baseline["out_dir"]).is_relative_to(out) else baseline["out_dir"]),
+                     "wall_s": baseline["wall_s"], "exit_code": baseline["exit_code"],
                      "verdicts": baseline["verdicts"]},
         "mutants": entries,
         "provenance": {"started": started, "duration_s": wall, "mutation_score": score,
@@ -423,13 +424,15 @@ def write_outputs(doc: dict, out_dir: str | Path) -> dict[str, Path]:
              "mutants_duration_s": doc["provenance"]["duration_s"]}
     reqs = tuple(dataclasses.replace(r, evidence=tuple(e if Path(e).is_absolute() else (prefix / e).as_posix()
                                                         for e in r.evidence)) for r in bundle.verdicts.requirements)
-    verdicts = dataclasses.replace(bundle.verdicts, requirements=reqs, provenance=dataclasses.replace(prov, extra=extra))
+    verdicts = dataclasses.replace(bundle.verdicts, requirements=reqs,
+                                   provenance=dataclasses.replace(prov, extra=extra))
     fmus = None if bundle.fmu_validation is None else tuple(
         dataclasses.replace(f, path=(prefix / f.path).as_posix()) for f in bundle.fmu_validation)
     exploration = bundle.exploration
     if exploration is not None and exploration.observations:
         exploration = dataclasses.replace(exploration, observations=(prefix / exploration.observations).as_posix())
-    bundle = dataclasses.replace(bundle, verdicts=verdicts, mcap={k: (prefix / v).as_posix() for k, v in bundle.mcap.items()},
+    bundle = dataclasses.replace(bundle, verdicts=verdicts,
+                                 mcap={k: (prefix / v).as_posix() for k, v in bundle.mcap.items()},
                                  fmu_validation=fmus, exploration=exploration, mutants=km)
     paths["results.json"] = write_results(bundle, out)
     paths["verdicts.json"] = out / "verdicts.json"

@@ -113,12 +113,39 @@ from __future__ import annotations
 from .command import main
 from .loading import load_specs, loads_specs
 from .model import Constant, SignalDef, Spec, SpecError, SpecFile
-from .results import (SpecResult, by_requirement, evaluate, evaluate_all, requirement_groups, requirement_status,
-                      requirement_threshold, robustness_summary)
-from .running import (numpy_robustness, robustness_channels, rtamt_online, rtamt_robustness, running_robustness,
-                      running_robustness_all)
-from .units import (AGREEMENT_TOL, BOOL, BUILTIN_TIMES, CONSTANT_PACKAGES, FORMAT, META_UNITS, PAPER_SPECS, ROW_UNITS,
-                    SPEC_DIR, STATUSES, WINDOW_SLACK, parse_unit, unit_text)
+from .results import (
+                      SpecResult,
+                      by_requirement,
+                      evaluate,
+                      evaluate_all,
+                      requirement_groups,
+                      requirement_status,
+                      requirement_threshold,
+                      robustness_summary,
+)
+from .running import (
+                      numpy_robustness,
+                      robustness_channels,
+                      rtamt_online,
+                      rtamt_robustness,
+                      running_robustness,
+                      running_robustness_all,
+)
+from .units import (
+                      AGREEMENT_TOL,
+                      BOOL,
+                      BUILTIN_TIMES,
+                      CONSTANT_PACKAGES,
+                      FORMAT,
+                      META_UNITS,
+                      PAPER_SPECS,
+                      ROW_UNITS,
+                      SPEC_DIR,
+                      STATUSES,
+                      WINDOW_SLACK,
+                      parse_unit,
+                      unit_text,
+)
 
 __all__ = ["AGREEMENT_TOL", "BOOL", "BUILTIN_TIMES", "CONSTANT_PACKAGES", "FORMAT", "META_UNITS", "PAPER_SPECS",
            "ROW_UNITS", "SPEC_DIR", "STATUSES", "WINDOW_SLACK", "Constant", "SignalDef", "Spec", "SpecError",

@@ -67,7 +67,7 @@ class SpecResult:
                 "robustness_inf": _inf_text(self.robustness), "seconds": self.seconds}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "SpecResult":
+    def from_dict(cls, d: dict) -> SpecResult:
         """The result back from :meth:`as_dict` (e.g. a worker's JSON summary): ρ = ±inf from
         ``robustness_inf``, NaN where it was not measured; the violations as written."""
         rho = d.get("robustness")
