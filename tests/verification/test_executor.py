@@ -284,6 +284,7 @@ RESUME_SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("backend", "sig"), [("local", signal.SIGKILL), ("dask", signal.SIGKILL),
                                                 ("local", signal.SIGINT), ("dask", signal.SIGINT)],
                          ids=["local-SIGKILL", "dask-SIGKILL", "local-Ctrl-C", "dask-Ctrl-C"])
@@ -339,6 +340,7 @@ def test_resume_after_the_client_is_interrupted(tmp_path, backend, sig):
     assert same(resumed["results"], [{"x": x, "y": x * x, "third": x / 3} for x in range(14)])
 
 
+@pytest.mark.slow
 def test_resume_after_the_scheduler_died(tmp_path):
     """The external scheduler is killed mid-campaign: SchedulerLostError (no hang); a re-run on a new
     scheduler computes only the jobs that were not stored, and the results equal a clean run's."""

@@ -88,6 +88,7 @@ def _probe_in_copy(snapshot, mutant, probes, out, seed_cache=None, cache_dir=Non
     return pr.load(out)
 
 
+@pytest.mark.slow
 def test_every_mutant_changes_behaviour(snapshot, tmp_path):
     """The unmodified code's probes once; each mutant's own probe in its mutated copy: every one
     differs (no equivalent mutant). A mutant whose probe raised differs too (the error is saved)."""

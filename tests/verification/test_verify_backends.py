@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 TIMING = ("duration_s", "wall_s", "seconds", "stl_s", "started", "stage_seconds")
 
 
@@ -47,6 +49,7 @@ def first_difference(a, b, path="") -> str | None:
     return None if a == b else f"{path}: {a!r:.200} != {b!r:.200}"
 
 
+@pytest.mark.slow
 def test_quick_verify_same_verdicts_on_local_and_dask_and_after_a_kill(tmp_path):
     base = [sys.executable, "-m", "verification.cli", "verify", "--quick", "--no-progress", "--jobs", "2"]
     local, dask = tmp_path / "local", tmp_path / "dask"

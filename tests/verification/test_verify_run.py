@@ -66,6 +66,7 @@ def quick_run(tmp_path_factory):
     return code, out
 
 
+@pytest.mark.slow
 def test_quick_verify_writes_every_output_and_a_broken_check_is_an_error_with_exit_3(quick_run):
     code, out = quick_run
     assert code == 3
@@ -90,6 +91,7 @@ def test_quick_verify_writes_every_output_and_a_broken_check_is_an_error_with_ex
     assert "<error" in (out / "junit.xml").read_text()
 
 
+@pytest.mark.slow
 def test_quick_verify_judges_the_users_spec_and_gives_every_stl_verdict_its_robustness(quick_run):
     """--spec: the user's requirements are rows with their own ids after the registry's (one
     passes, one fails); every requirement the suite's spec file states carries its worst spec's
@@ -112,6 +114,7 @@ def test_quick_verify_judges_the_users_spec_and_gives_every_stl_verdict_its_robu
     assert "Robustness (STL)" in (out / "report.html").read_text()
 
 
+@pytest.mark.slow
 def test_the_mcaps_of_verify_carry_the_verdicts(quick_run):
     from mcap.reader import make_reader
 
