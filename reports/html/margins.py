@@ -117,6 +117,8 @@ def _faults(m: Margins) -> str:
                         f'<span class="status error">error</span> {_esc(f["error"])}</td></tr>')
             continue
         bounded = ("to the end" if f.get("bounded") else
+                   f"not judged (outside the bounds at t = {_fmt_num(f['bounded_until'])} s, before the fault)"
+                   if f.get("bounded") is None and f.get("bounded_until") is not None else
                    f"until t = {_fmt_num(f['bounded_until'])} s" if f.get("bounded_until") is not None else "—")
         first = (f"{_esc(f.get('first_requirement'))} ({_esc(f.get('first_figure'))}, t = {_fmt_num(f['first_t'])} s)"
                  if f.get("first_figure") else "none")

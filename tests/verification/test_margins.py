@@ -247,3 +247,28 @@ def test_the_cli_replays_and_rejects_a_bad_spec(tmp_path, capsys):
     # 2.2 s: Task 1's rotation RMS is judged from t = 2 s (a shorter replay is an error, exit 3)
     assert main(["robustness", "--replay", "jet-lag=0.05", "--duration", "2.2", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "replay.mcap").is_file()
+
+
+def test_a_flame_out_after_the_run_already_left_the_bounds_is_not_judged_bounded():
+    """A run that is outside the bounds before the fault (the momentum-based baseline's rotation
+    error passes 90° in Task 1 on the perfect loop too) is not called bounded, nor "bounded for a
+    negative time": bounded is null and the finding says why; after the fault it is judged."""
+    from verification.pipeline import robustness as rb
+    from verification.search.margins import make_job
+
+    plan = rb.FULL
+    job = make_job("task1", "momentum-based", {"flameout": ("left_arm", plan.fault_t)}, seed=1)
+
+    def res(bounded_until):
+        return {"figures": [], "bounded_until": bounded_until, "simulated_s": 20.0, "diverged": None}
+
+    before = rb._fault(plan, "momentum-based", "left_arm", job, res(plan.fault_t - 0.83), None)
+    after = rb._fault(plan, "momentum-based", "left_arm", job, res(plan.fault_t + 0.5), None)
+    never = rb._fault(plan, "momentum-based", "left_arm", job, res(None), None)
+    assert before["bounded"] is None and before["bounded_for_s"] is None
+    assert after["bounded"] is False and after["bounded_for_s"] == pytest.approx(0.5)
+    assert never["bounded"] is True and never["bounded_for_s"] == pytest.approx(20.0 - plan.fault_t)
+    doc = {"plan": {"controllers": ["momentum-based"]}, "faults": [before, after]}
+    text = rb.fault_verdict(doc).measured
+    assert "not judged: outside the bounds already at t = 4.17 s, before the fault" in text
+    assert "bounded for 0.50 s" in text and "bounded for -" not in text

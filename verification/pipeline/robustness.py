@@ -306,8 +306,12 @@ def _fault(plan, c, jet, job, res, nominal) -> dict:
     task_fails = [x for x in fails if x[1] in TASK_FIGURES[plan.fault_task]]
     end = res["simulated_s"]
     bounded_until = res["bounded_until"]
-    out.update(bounded=bounded_until is None, bounded_until=bounded_until,
-               bounded_for_s=(bounded_until - plan.fault_t) if bounded_until is not None else end - plan.fault_t,
+    # outside the bounds before the fault (the momentum-based baseline does not track Task 1's
+    # spinning attitude: its rotation error passes 90° on the perfect loop too): not judgeable
+    before = bounded_until is not None and bounded_until < plan.fault_t
+    out.update(bounded=None if before else bounded_until is None, bounded_until=bounded_until,
+               bounded_for_s=None if before else
+               (bounded_until - plan.fault_t) if bounded_until is not None else end - plan.fault_t,
                simulated_s=end, diverged=res["diverged"] is not None)
     if fails:
         t_first, fid, f = fails[0]
@@ -427,7 +431,9 @@ def fault_verdict(doc: dict) -> Verdict:
     for c in doc["plan"]["controllers"]:
         items = []
         for f in (x for x in fs if x["controller"] == c and not x.get("error")):
-            b = (f"bounded to the end ({f['bounded_for_s']:.1f} s after the fault)" if f["bounded"] else
+            b = (f"not judged: outside the bounds already at t = {f['bounded_until']:.2f} s, before the fault"
+                 if f["bounded"] is None else
+                 f"bounded to the end ({f['bounded_for_s']:.1f} s after the fault)" if f["bounded"] else
                  f"bounded for {f['bounded_for_s']:.2f} s (leaves the bounds at t = {f['bounded_until']:.2f} s)")
             first = (f"first to fail {f['first_requirement']} ({f['first_figure']} at t = {f['first_t']:.2f} s)"
                      if f.get("first_figure") else "no requirement fails")
