@@ -19,13 +19,34 @@ def _flown_by(extra) -> str:
     return "through the controller FMU" if extra.get("tasks_via_fmu") else "by the direct call"
 
 
-def verdicts_table(verdicts: Verdicts | dict) -> str:
-    """The Markdown table of ``verdicts`` (a :class:`~reports.verdicts.Verdicts` or its dict)."""
+#: the longest "measured" cell of a brief table [characters]
+BRIEF_MEASURED_CHARS = 260
+
+
+def _shorten(text: str, limit: int) -> str:
+    """``text`` cut at the last "; " or ", " before ``limit`` characters, with an ellipsis."""
+    if len(text) <= limit:
+        return text
+    cut = max(text.rfind("; ", 0, limit), text.rfind(", ", 0, limit))
+    return text[: cut if cut > limit // 2 else limit].rstrip() + " …"
+
+
+def verdicts_table(verdicts: Verdicts | dict, brief: bool = False) -> str:
+    """The Markdown table of ``verdicts`` (a :class:`~reports.verdicts.Verdicts` or its dict).
+    ``brief``: ID, title, the measured text cut to :data:`BRIEF_MEASURED_CHARS` and the verdict
+    (for a README; the thresholds and the full text stay in verdicts.json and the report)."""
     v = validate_verdicts(verdicts)
-    lines = ["| ID | requirement (source) | threshold | measured | verdict |", "|---|---|---|---|---|"]
+    if brief:
+        lines = ["| ID | requirement | measured | verdict |", "|---|---|---|---|"]
+    else:
+        lines = ["| ID | requirement (source) | threshold | measured | verdict |", "|---|---|---|---|---|"]
     for r in v.requirements:
         status = f"**{r.status}**" if r.status in ("fail", "error") else r.status
         measured = r.measured if not r.reason or r.reason in str(r.measured) else f"{r.measured} — {r.reason}"
+        if brief:
+            lines.append(f"| {r.id} | {_cell(r.title)} | {_cell(_shorten(str(measured), BRIEF_MEASURED_CHARS))} "
+                         f"| {status} |")
+            continue
         lines.append(f"| {r.id} | {_cell(r.title)} ({_cell(r.source)}) | {_cell(r.threshold)} | {_cell(measured)} "
                      f"| {status} |")
     p = v.provenance

@@ -26,7 +26,7 @@ temporary file when the command has none); 130 interrupted (Ctrl-C).
                                this run (the reviewed figures BASELINE-* compares with; review and commit it)
   jetcub mutants [--quick] [--only NAME,...] [--out DIR] [--list] [executor options]   the suite on every seeded
                                fault: mutants.json, the kill matrix in report.html (exit 1: a mutant survived)
-  jetcub report DIR [--markdown]   re-render DIR/report.html from saved results (no simulation), or
+  jetcub report DIR [--markdown [--brief]]   re-render DIR/report.html from saved results (no simulation), or
                                print the verdicts as a Markdown table
   jetcub explore [--examples N] [--out DIR] [--seed N] [--shards K] [executor options] | explore replay FILE --line K
   jetcub falsify [--cases N] [--spec FILE.toml --requirement ID] [executor options] | falsify replay FILE --line K
@@ -281,6 +281,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("report", help="re-render DIR/report.html from DIR/results.json (no simulation)")
     rep.add_argument("dir", metavar="DIR")
     rep.add_argument("--markdown", action="store_true", help="print DIR/verdicts.json as a Markdown table instead")
+    rep.add_argument("--brief", action="store_true", help="with --markdown: ID, title, the measured text shortened "
+                     "and the verdict (the README's table)")
 
     rob = sub.add_parser("robustness", help="robustness margins under imperfections and faults (or --replay one run)")
     rob.add_argument("--quick", action="store_true", help="three axes, Task 1's first 5 s, short bisections")
@@ -471,13 +473,15 @@ def _run(args) -> int:
         from reports.render import render_from_dir
 
         d = Path(args.dir)
+        if args.brief and not args.markdown:
+            raise UsageError("--brief shortens the Markdown table; expected it with --markdown")
         if args.markdown:
             from reports.markdown import verdicts_table
 
             if not (d / "verdicts.json").is_file():
                 raise UsageError(f"{d / 'verdicts.json'} does not exist; expected the output directory of "
                                  "'jetcub verify'")
-            print(verdicts_table(json.loads((d / "verdicts.json").read_text())), end="")
+            print(verdicts_table(json.loads((d / "verdicts.json").read_text()), brief=args.brief), end="")
             return EXIT_OK
         if not (d / "results.json").is_file():
             raise UsageError(f"{d / 'results.json'} does not exist; expected the output directory of "
