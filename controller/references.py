@@ -24,7 +24,7 @@ i.e. the iCub's own root_link ZYX angles with yaw shifted by 180°. So
 
   (a) rpy = (0, 0, 0): upright robot facing +x of I (its forward axis -x_B maps to +x_I);
   (b) pitch = -60°: leaning head first towards +x_I (I_R_B z_B has x-component +sin 60°),
-      which is the sign of the issue/paper ("pitch of -60 deg" while flying forward);
+      which is the sign of the paper ("pitch of -60 deg" while flying forward);
   (c) yaw = +90°: robot faces +y_I; yaw turns the robot positively about z_I.
   Roll is about the (backward) x_B axis: positive roll raises the robot's right side.
   (A RIGHT factor, rpy_to_R(rpy) Rz(π), also gives (a) and (c) but makes pitch -60° lean the

@@ -80,7 +80,7 @@ def test_eq15_holds_in_dart_after_one_physics_step(urdf, model):
     one physics step, up to the O(dt) change of the state within that step (thrust torque,
     rotation of G[B], posture change): the relative residual is below 1e-2 at dt = 1 ms
     (measured 1.4e-3) and shrinks at least 5x at dt = 0.1 ms (measured 1.4e-4: first order).
-    The issue's "1e-6 after one physics step" is not reachable at dt = 1 ms for this reason. From a
+    A residual of 1e-6 after one physics step is not reachable at dt = 1 ms for this reason. From a
     start where (15) does not hold yet, this needs the momentum-consistent ω of
     ``eq16_omega="momentum"``; the measured ω leaves an O(1) residual
     because the base angular velocity jumps when the joint velocities do (momentum is conserved)."""
