@@ -22,12 +22,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from verification.requirements import fmu_contract as fc
 from verification.requirements import fmu_interface as fi
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "pd_hover_controller"
 START = np.array([0.0, 0.0, 5.0])  # [m] the suite's hover point
-H = fi.STEP_SIZE
+H = fc.STEP_SIZE
 
 
 @pytest.fixture(scope="module")
@@ -89,16 +90,16 @@ def test_contract_covers_every_shipped_diagnostic():
     from fmus.controller_fmu import DIAGNOSTICS, JETS, JOINTS
     from verification.lemma1.sampled import ROWS
 
-    by_prefix = {s.prefix: s for s in fi.OPTIONAL_OUTPUTS}
+    by_prefix = {s.prefix: s for s in fc.OPTIONAL_OUTPUTS}
     for _field, prefix, labels, type_, unit, _desc, _start in DIAGNOSTICS:
         spec = by_prefix.get(prefix)
         assert spec is not None, f"diagnostic output group {prefix!r} is not in the contract"
         assert (spec.type, spec.unit) == (type_, unit), prefix
-        want = fi.JETS if labels == JETS else fi.JOINTS if labels == JOINTS else tuple(labels)
+        want = fc.JETS if labels == JETS else fc.JOINTS if labels == JOINTS else tuple(labels)
         assert spec.labels == want, prefix
-    assert set(ROWS) - {"t"} == set(fi.L1_ROWS)
-    assert set(fi.L1_ROWS) <= set(fi.ROW_OUTPUTS)
-    assert fi.ROW_OUTPUTS["u1_qp"].names((), ["left_arm"]) == ["qp_u1_left_arm"]
+    assert set(ROWS) - {"t"} == set(fc.L1_ROWS)
+    assert set(fc.L1_ROWS) <= set(fc.ROW_OUTPUTS)
+    assert fc.ROW_OUTPUTS["u1_qp"].names((), ["left_arm"]) == ["qp_u1_left_arm"]
 
 
 def test_every_requirement_has_its_needs():
@@ -106,19 +107,19 @@ def test_every_requirement_has_its_needs():
     ``needs`` (what marks it n/a) are among the rows the contract names."""
     from verification.requirements.registry import REQUIREMENTS
 
-    assert {r.id for r in REQUIREMENTS} == set(fi.REQUIREMENT_NEEDS)
+    assert {r.id for r in REQUIREMENTS} == set(fc.REQUIREMENT_NEEDS)
     for r in REQUIREMENTS:
-        need = fi.REQUIREMENT_NEEDS[r.id]
+        need = fc.REQUIREMENT_NEEDS[r.id]
         assert set(r.needs) <= set(need.rows) | set(need.uses), r.id
-        assert set(need.rows) | set(need.uses) <= set(fi.ROW_OUTPUTS), r.id
-        assert set(need.parameters) | set(need.sets) <= set(fi.PARAMETER_SPECS), r.id
+        assert set(need.rows) | set(need.uses) <= set(fc.ROW_OUTPUTS), r.id
+        assert set(need.parameters) | set(need.sets) <= set(fc.PARAMETER_SPECS), r.id
 
 
 # --- conformance --------------------------------------------------------------------------------
 def test_shipped_controller_conforms(shipped_fmu, names):
     assert fi.check_interface(shipped_fmu, *names) == []
     available = fi.available_optional(shipped_fmu)
-    assert set(available) == {row for s in fi.OPTIONAL_OUTPUTS for row in s.rows}
+    assert set(available) == {row for s in fc.OPTIONAL_OUTPUTS for row in s.rows}
     assert all(available.values()), [r for r, ok in available.items() if not ok]
     assert fi.not_applicable(shipped_fmu, foreign=False) == {}
 
@@ -130,10 +131,10 @@ def test_example_conforms_and_is_valid(example_fmu, shipped_fmu, names):
     assert check_fmu(example_fmu) == []  # fmpy validate_fmu and fmutool -check
     available = fi.available_optional(example_fmu)
     for group in ("lemma1", "qp", "rank", "inertia", "momentum"):
-        assert not any(available[row] for row in fi.GROUPS[group]), group
+        assert not any(available[row] for row in fc.GROUPS[group]), group
     # the reference comes in as inputs (it has no built-in one and reports none); its own CoM error
-    assert not any(available[row] for row in fi.GROUPS["reference"])
-    assert all(available[r] for r in fi.GROUPS["tracking"])
+    assert not any(available[row] for row in fc.GROUPS["reference"])
+    assert all(available[r] for r in fc.GROUPS["tracking"])
     assert fi.has_reference_inputs(example_fmu) and not fi.has_reference_inputs(shipped_fmu)
     na = fi.not_applicable(example_fmu)
     assert "qp_u1_<jet>" in na["INPUT-BOUNDS"] and "V_plus" in na["L1-CLOSED-LOOP"]
@@ -192,7 +193,7 @@ def _to_integer(name: str):
 
 
 #: the contract's reference input blocks: (prefix, labels)
-_REFERENCE_BLOCKS = [(spec.prefix, spec.resolved_labels()) for spec in fi.REFERENCE_INPUTS]
+_REFERENCE_BLOCKS = [(spec.prefix, spec.resolved_labels()) for spec in fc.REFERENCE_INPUTS]
 
 
 def _drop(*prefixes):
@@ -305,7 +306,7 @@ def test_a_built_in_reference_must_be_one_the_suite_flies(shipped_fmu, names, tm
     assert fi.check_interface(bad, *names) == [
         "parameter reference has start value 'circle'; without the reference inputs it must name a built-in reference "
         "(hover, task1, task2, task3, chirp), which the suite sets to each scenario"]
-    assert fi.BUILT_IN_REFERENCES == tuple(REFERENCES)
+    assert fc.BUILT_IN_REFERENCES == tuple(REFERENCES)
 
 
 # --- the example in the loop ------------------------------------------------------------------

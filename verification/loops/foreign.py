@@ -30,7 +30,7 @@ one (and flies bit-identical to :func:`verification.loops.cosim.run_cosim` here)
   reference rows (the suite's own reference, never the FMU's ref_* self-report); u1, u2; and the
   optional diagnostic rows only where the FMU has every output that fills them (the contract's
   optional outputs, named as the shipped controller's: fmus.controller_fmu.DIAGNOSTICS, which
-  tests/fmus/test_fmu_interface.py keeps equal to verification.requirements.fmu_interface) — the
+  tests/fmus/test_fmu_interface.py keeps equal to verification.requirements.fmu_contract) — the
   others are absent, not NaN, and ``meta['absent_rows']`` maps each to the FMU outputs it lacks,
   so a check that reads one is ``n/a`` with the missing output named. (This floor reads the
   contract off the FMU by name; the interface check itself, units included, is the caller's:
@@ -62,10 +62,10 @@ from verification.loops.closed_loop import finish_trace, loop_setup, record_row
 from verification.loops.cosim import MAT3, QUAT, XYZ, FmuError, FmuInstance, var_names
 
 ORIENTATIONS = ("auto", "quaternion", "matrix")
-#: the contract's communication step [s] (verification.requirements.fmu_interface.STEP_SIZE)
+#: the contract's communication step [s] (verification.requirements.fmu_contract.STEP_SIZE)
 PERIOD = 0.01
 RPY = ("roll", "pitch", "yaw")
-#: the reference inputs (fmu_interface.REFERENCE_INPUTS) in the order the master writes them:
+#: the reference inputs (fmu_contract.REFERENCE_INPUTS) in the order the master writes them:
 #: (prefix, labels, RefSample field; None: I_R_d as the quaternion I_q_d)
 REFERENCE_INPUTS = (("I_p_G_d", XYZ, "I_p_G"), ("I_v_G_d", XYZ, "I_v_G"), ("I_a_G_d", XYZ, "I_a_G"),
                     ("I_j_G_d", XYZ, "I_j_G"), ("I_q_d", QUAT, None), ("d_omega_d", XYZ, "d_omega_d"),

@@ -43,6 +43,7 @@ from verification.pipeline.campaign import Job, fig2_gains, run_job, summarize
 from verification.pipeline.executor import make_executor, saved_files_exist
 from verification.pipeline.verify import LOG_NAME, VerifyRun, guarded, oracle_verdict
 from verification.requirements import campaigns as cc
+from verification.requirements import fmu_contract as fc
 from verification.requirements import fmu_interface as fi
 from verification.requirements.registry import REQUIREMENTS, Verdict
 
@@ -117,7 +118,7 @@ def print_interface(rep: dict) -> None:
     if rep["reference"] == "inputs":
         print("scenario: the reference inputs (the suite feeds its reference at every step: every scenario)")
     elif rep["reference"] == "parameter":
-        print(f"scenario: the parameter 'reference' (the suite sets it to {', '.join(fi.BUILT_IN_REFERENCES)}; "
+        print(f"scenario: the parameter 'reference' (the suite sets it to {', '.join(fc.BUILT_IN_REFERENCES)}; "
               "a scenario the FMU rejects makes its requirements n/a)")
     if rep["optional"]:
         have = [r for r, ok in rep["optional"].items() if ok]
@@ -303,7 +304,7 @@ class ForeignVerifyRun(VerifyRun):
         """{requirement: why n/a}: the contract's (not_applicable) and the scenarios the FMU rejected."""
         out = {rid: self.na[rid] for rid in rids if rid in self.na}
         for rid in rids:
-            need = fi.REQUIREMENT_NEEDS[rid]
+            need = fc.REQUIREMENT_NEEDS[rid]
             hit = [self.rejected[s] for s in need.scenarios if s in self.rejected]
             if hit and rid not in out:
                 out[rid] = "; ".join(dict.fromkeys(hit))
