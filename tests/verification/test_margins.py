@@ -19,6 +19,8 @@ from plant.sensors import InterfaceConfig
 from verification.loops.closed_loop import loop_setup, run_closed_loop, scheduled_s_r, to_refpoint
 from verification.loops.imperfections import AXES, loop_config, parse_spec, spec_text
 from verification.pipeline import robustness as rb
+from verification.pipeline import robustness_plan as rp
+from verification.pipeline import robustness_rows as rr
 from verification.requirements.figures import scenario_figures
 from verification.search.margins import MarginSearch, bisect_margin, run_searches
 
@@ -101,7 +103,7 @@ def test_imperfection_specs_round_trip_and_bad_ones_are_named():
 def mass_campaign():
     """The mass axis only, Task 1's first 3 s, the task-based controller: bracket [0, 2] %,
     tolerance 0.5 %: 4 runs (the failing ones stop at their first violation)."""
-    plan = rb.RobustnessPlan(axes=("mass",), controllers=("task-based",), tasks=("task1",), duration=3.0, grid=1,
+    plan = rp.RobustnessPlan(axes=("mass",), controllers=("task-based",), tasks=("task1",), duration=3.0, grid=1,
                              combos=0, fault_jets=(), brackets={"mass": (2.0, 0.5)})
     return rb.run_robustness(plan, seed=7)
 
@@ -113,7 +115,7 @@ def test_a_real_margin_search_on_one_axis(mass_campaign):
     assert 0.0 <= ch["margin"] < ch["first_fail"] <= 2.0
     assert "TASK1-COM" in ch["failing"] and "--replay 'mass=" in ch["replay"]
     assert [s["x"] for s in ch["samples"]][:1] == [0.0] and doc["runs"] == len(ch["samples"])
-    rows = {v.id: v for v in rb.margin_verdicts(doc)}
+    rows = {v.id: v for v in rr.margin_verdicts(doc)}
     v = rows["MARGIN-MASS"]
     assert v.status == "info" and "Task 1 up to Δm" in v.measured and "replay: jetcub robustness" in v.measured
     assert v.value == ch["margin"]
@@ -131,10 +133,10 @@ def test_the_replay_flies_the_failing_run_to_its_end(mass_campaign, tmp_path):
 def test_a_margin_row_is_an_error_when_a_run_raised():
     """A thrust noise of 150 % is not a valid PlantConfig: the run at the bracket's end raises, the
     search and its MARGIN row are errors naming it (never a margin)."""
-    plan = rb.RobustnessPlan(axes=("thrust-noise",), controllers=("task-based",), tasks=("task1",), duration=0.3,
+    plan = rp.RobustnessPlan(axes=("thrust-noise",), controllers=("task-based",), tasks=("task1",), duration=0.3,
                              grid=1, combos=0, fault_jets=(), brackets={"thrust-noise": (1.5, 0.5)})
     doc = rb.run_robustness(plan, seed=7)
-    v = {r.id: r for r in rb.margin_verdicts(doc)}["MARGIN-THRUST-NOISE"]
+    v = {r.id: r for r in rr.margin_verdicts(doc)}["MARGIN-THRUST-NOISE"]
     assert v.status == "error" and "thrust_noise_std" in v.reason and v.value is None
 
 
@@ -146,10 +148,10 @@ def test_the_margins_section_validates_and_renders(mass_campaign, tmp_path):
     from verification.requirements.registry import verdicts_document
 
     doc = mass_campaign
-    verdicts = verdicts_document(rb.margin_verdicts(doc), {"git_commit": "x", "packages": {}, "fmu_sha256": {},
+    verdicts = verdicts_document(rr.margin_verdicts(doc), {"git_commit": "x", "packages": {}, "fmu_sha256": {},
                                                            "seed": 7, "started": "now", "duration_s": 1.0}, "0",
                                  registered=False)
-    section = rb.margins_bundle(doc)
+    section = rr.margins_bundle(doc)
     b = bundle_from_dict({"schema": "jetcub-results/1", "verdicts": verdicts, "margins": section}, tmp_path)
     assert b.margins.axes[0].chains[0].status == "margin"
     assert bundle_to_dict(b)["margins"]["axes"][0]["chains"][0]["margin"] == section["axes"][0]["chains"][0]["margin"]
@@ -256,7 +258,7 @@ def test_a_flame_out_after_the_run_already_left_the_bounds_is_not_judged_bounded
     from verification.pipeline import robustness as rb
     from verification.search.margins import make_job
 
-    plan = rb.FULL
+    plan = rp.FULL
     job = make_job("task1", "momentum-based", {"flameout": ("left_arm", plan.fault_t)}, seed=1)
 
     def res(bounded_until):
@@ -269,6 +271,6 @@ def test_a_flame_out_after_the_run_already_left_the_bounds_is_not_judged_bounded
     assert after["bounded"] is False and after["bounded_for_s"] == pytest.approx(0.5)
     assert never["bounded"] is True and never["bounded_for_s"] == pytest.approx(20.0 - plan.fault_t)
     doc = {"plan": {"controllers": ["momentum-based"]}, "faults": [before, after]}
-    text = rb.fault_verdict(doc).measured
+    text = rr.fault_verdict(doc).measured
     assert "not judged: outside the bounds already at t = 4.17 s, before the fault" in text
     assert "bounded for 0.50 s" in text and "bounded for -" not in text

@@ -263,13 +263,15 @@ class VerifyRun:
         """MARGIN-<AXIS>, MARGIN-COMBINED, FAULT-FLAMEOUT (verification.pipeline.robustness: the quick
         plan with --quick, else the full one) on this run's executor; DIR/margins.json."""
         from verification.pipeline import robustness
+        from verification.pipeline.robustness_plan import FULL, QUICK
+        from verification.pipeline.robustness_rows import margins_bundle
 
-        plan = robustness.QUICK if self.quick else robustness.FULL
+        plan = QUICK if self.quick else FULL
         self.prog.note(f"robustness margins: {plan.describe()}")
         vs, doc = robustness.guarded_margin_verdicts(plan, self.seed, self.executor)
         self.verdicts += vs
         if doc is not None:
-            self.bundle_extra["margins"] = robustness.margins_bundle(doc)
+            self.bundle_extra["margins"] = margins_bundle(doc)
             try:
                 write_json(self.out / "margins.json", doc)
             except Exception as exc:  # noqa: BLE001 - an output that failed: exit 3
