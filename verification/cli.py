@@ -207,7 +207,8 @@ def simulate_scenario(spec, scenario: str, controller: str, joint_mode: str, dur
         trace.meta["figures"] = result["figures"]
         annotate(trace).save(out / f"{scenario}.npz")
         result["trace"] = str(out / f"{scenario}.npz")
-        from verification.pipeline.verify import mcap_channels  # what jetcub monitor reads (docs/mcap-schema.md)
+        # mcap_channels: what jetcub monitor reads (docs/mcap-schema.md)
+        from verification.pipeline.verify_outputs import mcap_channels
 
         result["mcap"] = str(write_mcap(trace, out / f"{scenario}.mcap", urdf_path=urdf_path(spec),
                                         extra=mcap_channels(trace, [])))
@@ -374,7 +375,7 @@ def _user_specs(files) -> None:
 def _verify_foreign(args) -> int:
     """``jetcub verify --controller-fmu FILE``: a non-conforming FMU is a usage error (exit 2)."""
     from verification.pipeline.foreign import NonConformingFmu, check_conforms, hover_summary, run_verify_foreign
-    from verification.pipeline.verify import print_summary
+    from verification.pipeline.verify_outputs import print_summary
 
     try:
         check_conforms(args.controller_fmu)
@@ -438,7 +439,8 @@ def _run(args) -> int:
             print(f"wrote {out / (args.scenario + '.json')}")
         return STATUS_EXIT[result.get("status", "pass" if result["passed"] else "fail")]
     if args.command == "verify":
-        from verification.pipeline.verify import print_summary, run_verify
+        from verification.pipeline.verify import run_verify
+        from verification.pipeline.verify_outputs import print_summary
 
         _positive_int("--jobs", args.jobs)
         _user_specs(args.spec)

@@ -17,7 +17,7 @@ from reports.mcap_writer import write_mcap
 from reports.verdicts import load_verdicts
 from verification.cli import main
 from verification.loops.closed_loop import run_closed_loop
-from verification.pipeline.verify import mcap_channels
+from verification.pipeline.verify_outputs import mcap_channels
 from verification.requirements import stl
 from verification.requirements.registry import SUITE_SPECS
 

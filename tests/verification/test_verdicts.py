@@ -19,7 +19,8 @@ from controller.params import PAPER_AS_PRINTED, ControllerParams
 from controller.references import make_reference
 from verification.loops.closed_loop import run_closed_loop
 from verification.pipeline.campaign import Job, run_job, summarize
-from verification.pipeline.verify import guarded, write_junit
+from verification.pipeline.verify_checks import guarded
+from verification.pipeline.verify_outputs import write_junit
 from verification.requirements import campaigns as cc
 from verification.requirements import tasks as checks
 from verification.requirements.registry import REQUIREMENTS, Verdict, error, verdicts_document
@@ -237,7 +238,7 @@ def test_paper_as_printed_and_ablation_report_runs_and_error_on_a_crashed_run():
 # --- analyses and FMUs ---------------------------------------------------------------------------
 
 def test_plant_oracle_fails_when_pinocchio_loads_a_different_robot(urdf):
-    from verification.pipeline.verify import oracle_verdict
+    from verification.pipeline.verify_checks import oracle_verdict
     from verification.robot.spec import DEFAULT_JETS, RobotSpec
     from verification.robot.urdf import urdf_path
 

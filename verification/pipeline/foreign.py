@@ -41,7 +41,8 @@ import numpy as np
 
 from verification.pipeline.campaign import Job, fig2_gains, run_job, summarize
 from verification.pipeline.executor import make_executor, saved_files_exist
-from verification.pipeline.verify import LOG_NAME, VerifyRun, guarded, oracle_verdict
+from verification.pipeline.verify import LOG_NAME, VerifyRun
+from verification.pipeline.verify_checks import guarded, oracle_verdict
 from verification.requirements import campaigns as cc
 from verification.requirements import fmu_contract as fc
 from verification.requirements import fmu_interface as fi

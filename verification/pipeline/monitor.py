@@ -26,7 +26,7 @@ import os
 import time
 from pathlib import Path
 
-from verification.pipeline.verify import (
+from verification.pipeline.verify_outputs import (
     _git_commit,
     _packages,
     suite_version,

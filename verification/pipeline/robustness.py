@@ -328,7 +328,7 @@ def write_campaign(out_dir: Path, doc: dict, verdicts: list[Verdict]) -> list[Pa
     import json
 
     from reports.atomic import atomic_write_text
-    from verification.pipeline.verify import _git_commit, _packages, suite_version
+    from verification.pipeline.verify_outputs import _git_commit, _packages, suite_version
     from verification.requirements.registry import verdicts_document
 
     out_dir = Path(out_dir)

@@ -25,13 +25,9 @@ Exit code (CLI): 0 every requirement passes, 1 one fails, 2 usage/configuration 
 from __future__ import annotations
 
 import datetime as _dt
-import json
-import math
-import subprocess
 import sys
 import time
 import traceback
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -39,79 +35,36 @@ import numpy as np
 from reports.atomic import atomic_write_text
 from verification.pipeline.campaign import plan, run_job
 from verification.pipeline.executor import ExecutorError, make_executor, saved_files_exist
+from verification.pipeline.verify_checks import (
+    _coverage,
+    guarded,
+    linear_verdict,
+    oracle_verdict,
+    reduced_loop_verdicts,
+    stl_merged,
+    stl_user_verdicts,
+)
+from verification.pipeline.verify_outputs import (
+    _git_commit,
+    _packages,
+    fig2_bundle,
+    mcap_channels,
+    stable_bundle,
+    suite_version,
+    write_json,
+    write_junit,
+)
 from verification.requirements import baselines, references, stl_verdicts
 from verification.requirements import campaigns as cc
 from verification.requirements import tasks as checks
 from verification.requirements.registry import (
     REQUIREMENTS,
-    STL_REQUIREMENTS,
-    SUITE_SPECS,
     Verdict,
     error,
-    judged,
     verdicts_document,
 )
 
-PACKAGES = ("jetcub", "dartpy", "pin", "icub-models", "numpy", "scipy", "osqp", "fmpy", "pythonfmu", "control",
-            "mcap", "foxglove-sdk", "hypothesis", "plotly")
 LOG_NAME = "verify.log"
-
-
-def suite_version() -> str:
-    """jetcub's version from the installed package metadata (pyproject.toml)."""
-    try:
-        return metadata.version("jetcub")
-    except metadata.PackageNotFoundError:
-        return "unknown (not installed)"
-
-
-def _git_commit() -> str:
-    try:
-        here = Path(__file__).resolve().parent
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, cwd=here)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, timeout=10, cwd=here).stdout.strip()
-        return out.stdout.strip() + ("-dirty" if dirty else "") if out.returncode == 0 else "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
-def _packages() -> dict:
-    out = {"python": sys.version.split()[0]}
-    for p in PACKAGES:
-        try:
-            out[p] = metadata.version(p)
-        except metadata.PackageNotFoundError:
-            out[p] = "not installed"
-    return out
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.bool_):
-        return bool(o)
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON-serialisable: {type(o)}")
-
-
-def _clean(o):
-    """NaN/inf -> None so the JSON is standard."""
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    return o
-
-
-def write_json(path: Path, obj) -> None:
-    atomic_write_text(Path(path), json.dumps(_clean(json.loads(json.dumps(obj, default=_json_default))),
-                                             indent=1, allow_nan=False) + "\n")
 
 
 class Progress:
@@ -139,19 +92,6 @@ class Progress:
         if self.enabled:
             sys.stderr.write(("\n" if self.tty else "") + f"[{time.perf_counter() - self.t0:.0f} s] {msg}\n")
             sys.stderr.flush()
-
-
-def guarded(rids, fn, *args, **kw) -> list[Verdict]:
-    """Run a check that returns a Verdict or a list of them; an exception makes every requirement
-    in ``rids`` an ``error`` whose reason is the exception (traceback in its details)."""
-    try:
-        res = fn(*args, **kw)
-    except ExecutorError:  # the campaign's executor is gone (e.g. a lost scheduler): the run stops, resumable
-        raise
-    except Exception as exc:  # noqa: BLE001 - the verdict carries the error
-        tb = traceback.format_exc()
-        return [error(rid, f"the check raised {type(exc).__name__}: {exc}", {"traceback": tb}) for rid in rids]
-    return list(res) if isinstance(res, (list, tuple)) else [res]
 
 
 class VerifyRun:
@@ -431,216 +371,4 @@ def _job_cost(job) -> float:
     return job.duration or DURATIONS[job.scenario]
 
 
-# --- the STL requirements ----------------------------------------------------------------------------
-
-def stl_merged(verdicts: list[Verdict], tasks: dict) -> list[Verdict]:
-    """The task verdicts with the STL evaluation authoritative where the suite's specs state the
-    requirement (stl_verdicts.merge); if that raises, those requirements are errors."""
-    try:
-        return stl_verdicts.merge(verdicts, tasks)
-    except Exception as exc:  # noqa: BLE001 - the verdicts carry the error
-        tb = traceback.format_exc()
-        return [error(v.id, f"the STL evaluation raised {type(exc).__name__}: {exc}", {"traceback": tb})
-                if v.id in STL_REQUIREMENTS else v for v in verdicts]
-
-
-def stl_user_verdicts(user_specs: list, tasks: dict, evidence: dict) -> list[Verdict]:
-    """The user's requirements (--spec), from the STL results of the task runs."""
-    try:
-        return stl_verdicts.spec_verdicts(user_specs, tasks, evidence)
-    except Exception as exc:  # noqa: BLE001
-        return [error(rid, f"the STL evaluation raised {type(exc).__name__}: {exc}", requirement=req)
-                for rid, req in stl_verdicts.run_requirements(user_specs).items()]
-
-
-def mcap_channels(trace, user_specs: list) -> dict:
-    """The MCAP channels besides write_mcap's own (docs/mcap-schema.md): /qp/solution and
-    /plant/clips (what the suite's specs read), /robustness/<spec id> (the running robustness of
-    every spec, the suite's and the user's, that applies to the run)."""
-    from reports.mcap_trace import monitor_channels
-    from verification.requirements import stl
-
-    return {**monitor_channels(trace), **stl.robustness_channels(list(SUITE_SPECS) + list(user_specs), trace)}
-
-
-# --- verdict builders for the analyses -----------------------------------------------------------
-
-def _coverage(traces: dict, evidence: dict, results: list[dict], task1: dict | None) -> Verdict:
-    return checks.check_l1_coverage(traces, evidence, cc.tradeoff_rows(results, task1))
-
-
-def _reduced(rid: str, res, summary: str) -> Verdict:
-    d = res.to_dict()
-    return Verdict(rid, judged(rid, res.passed), summary, None, d["violations"], d["n_violations"], [],
-                   {"measured": d["measured"]})
-
-
-def reduced_loop_verdicts(rng, quick: bool, jobs: int, task1_trace=None, executor=None) -> list[Verdict]:
-    """The reduced-loop checks, their cases run on ``executor`` (default: a local pool of ``jobs``)."""
-    own = executor is None
-    executor = make_executor("local", jobs=jobs) if own else executor
-    try:
-        return _reduced_loop_run(rng, quick, {"map_fn": executor.mapper("reduced-loop checks")}, task1_trace)
-    finally:
-        if own:
-            executor.close()
-
-
-def _l1_reduced(rng, quick, kw) -> Verdict:
-    from verification.lemma1 import checks as rl
-    r = rl.check_l1_reduced(rng, quick=quick, **kw)
-    m = r.measured
-    return _reduced("L1-REDUCED", r, (
-        f"{m['n_cases']} cases: worst V̇/max(1,V) = {m['worst_vdot_ratio']:.3g} (bound 1e-9), |(22) − (23)| relative "
-        f"{m['worst_eq22_23_rel']:.3g} (bound 1e-9), |V̇ − dV/dt| relative {m['worst_dvdt_rel']:.3g} (bound 1e-3)"))
-
-
-def _l1_local(rng, quick, kw) -> Verdict:
-    from verification.lemma1 import checks as rl
-    r = rl.check_l1_local(rng, quick=quick, **kw)
-    m = r.measured
-    req = [x for x in m["runs"] if x["group"] == "required"]
-    if not req:
-        return error("L1-LOCAL", "no required run")
-    worst = max(req, key=lambda x: (x["convergence_time_s"] or math.inf) / (x["bound_s"] or math.inf))
-    wt = worst["convergence_time_s"]
-    summary = (f"{m['n_required'] - m['n_required_failed']}/{m['n_required']} runs from up to 60° below 1° within "
-               f"{rl.LOCAL_RATE_MARGIN:g}× the linear prediction; slowest relative to its bound: "
-               f"{'not converged' if wt is None else f'{wt:.3g} s'} vs bound {worst['bound_s']:.3g} s "
-               f"(prediction {worst['predicted_time_s']:.3g} s; {worst['reference']}, c0 = {worst['c0']:g}, "
-               f"c1 = {worst['c1']:g}, from {worst['initial_error_deg']:g}°); largest converged initial error "
-               f"{m['largest_converged_initial_error_deg']}°")
-    return _reduced("L1-LOCAL", r, summary)
-
-
-def _eq18a(rng, quick, kw, task1_trace) -> Verdict:
-    from controller.model import RobotModel
-    from verification.lemma1 import checks as rl
-    from verification.lemma1.model import inertia_path_from_trace
-    from verification.robot.urdf import urdf_path
-
-    path = inertia_path_from_trace(task1_trace, RobotModel(urdf_path())) if task1_trace is not None else None
-    r = rl.check_eq18a_inertia(rng, quick=quick, inertia_path=path, **kw)
-    m = r.measured
-    txt = (f"worst V̇ = {m['worst_vdot']:.3g} (V̇/max(1,V) {m['worst_vdot_ratio']:.3g}); first synthetic drift with "
-           f"V̇ > 0: {m.get('smallest_drift_ratio_with_positive_vdot')}")
-    if m.get("robot_path_max_drift_ratio") is not None:
-        txt += f"; the robot's Task 1 inertia drift {100 * m['robot_path_max_drift_ratio']:.1f} % of |I_0|"
-    form = m.get("robot_path_form_min_eig_ratio")
-    if form:
-        txt += f", V̇-form min eigenvalue ratio {min(form.values()):.3g} (>= 0: V̇ <= 0 at every state)"
-    return _reduced("EQ18A-INERTIA", r, txt)
-
-
-def _reduced_loop_run(rng, quick, kw, task1_trace=None) -> list[Verdict]:
-    """The three reduced-loop checks (cases drawn here from rng; ``kw`` may carry a pool's map);
-    EQ18A-INERTIA also along the robot's own ^{G[B]}I(s(t)) of this run's Task 1 trace."""
-    return (guarded(("L1-REDUCED",), _l1_reduced, rng, quick, kw) + guarded(("L1-LOCAL",), _l1_local, rng, quick, kw)
-            + guarded(("EQ18A-INERTIA",), _eq18a, rng, quick, kw, task1_trace))
-
-
-def linear_verdict() -> Verdict:
-    from verification.lemma1 import linear as la
-    res = la.analyse()
-    pr, rm = res["summary_paper_range"], res["remark_summary"]
-    summary = (f"all {res['summary_grid']['n']} grid points stable; in the paper's range min damping "
-               f"ζ = {pr['min_zeta']:.3g} at {pr['min_zeta_at']}, slowest decay {pr['slowest_rate']:.3g} 1/s at "
-               f"{pr['slowest_rate_at']}; with c1 = 2√c0 min ζ = {rm['min_zeta']:.3g}")
-    return Verdict("LINEAR-ANALYSIS", "info", summary, pr["slowest_rate"], details=res)
-
-
-def oracle_verdict(n: int, seed: int, model_urdf=None) -> Verdict:
-    from verification.requirements.oracles import plant_oracle
-    from verification.robot.urdf import urdf_path
-
-    res = plant_oracle(urdf_path(), n, seed, model_urdf)
-    tol = res.get("tolerances") or dict.fromkeys(res["max_abs_difference"], res["tolerance"])
-    diff = res["max_abs_difference"]
-    worst_q = max(diff, key=lambda k: diff[k] / tol[k])
-    measured = (f"largest difference over {n} random states {res['worst']:.3g} (tolerance {res['tolerance']:g}); "
-                f"worst relative to its tolerance: {worst_q} {diff[worst_q]:.3g} (tolerance {tol[worst_q]:g})")
-    return Verdict("PLANT-ORACLE", "pass" if res["passed"] else "fail", measured, res["worst"],
-                   [(k, v, tol[k]) for k, v in diff.items() if v > tol[k]],
-                   sum(v > tol[k] for k, v in diff.items()), [], res)
-
-
-def fig2_bundle(results: list[dict], summary: dict | None) -> dict:
-    """Fig. 2's runs per controller label for the report, plus the hold-R_d(0) line."""
-    from controller.references import chirp_frequency
-
-    runs = {}
-    for r in results:
-        if r["group"] != "fig2" or "error" in r:
-            continue
-        t = np.asarray(r["t"], dtype=float)
-        e = np.asarray(r["rot_error"], dtype=float)
-        e = np.where(e < 0, np.nan, e)
-        gains = {k: v for k, v in r["gains"].items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
-        runs.setdefault(r["controller"], []).append({
-            "label": r["key"], "gains": gains, "t": t.tolist(),
-            "frequency_hz": [float(chirp_frequency(x)) for x in t], "rot_error_norm": e.tolist()})
-    out = {"runs": runs, "note": "rot_error_norm: geodesic angle between I_R_B and R_d [rad]; thinned. "
-           "momentum-based: the paper's baseline (h_d,ω = 0); momentum-based+ff: with the angular feed-forward "
-           "(ours); hold: the error of holding R_d(0)"}
-    if summary and "hold" in summary:
-        out["hold"] = summary["hold"]
-    return out
-
-
-def stable_bundle(stable: dict) -> dict:
-    tb = stable["task_based"]
-    return {
-        "task_based": {"c0": stable["c0"], "c1": stable["c1"],
-                       "stable": [[bool(c and c["stable"]) for c in row] for row in tb],
-                       "margin": [[(c["rot_error_max"] if c else None) for c in row] for row in tb],
-                       "margin_label": "max rotation error [rad]"},
-        "momentum_based": {"c2": stable["c2"], "stable": [bool(c["stable"]) for c in stable["momentum_based"]],
-                           "margin": [c["rot_error_max"] for c in stable["momentum_based"]],
-                           "margin_label": "max rotation error [rad]"} if stable["momentum_based"] else None,
-        "paper": stable["paper_ranges"],
-    }
-
-
-def write_junit(doc: dict, path: Path) -> None:
-    """The requirements as JUnit XML test cases: fail -> <failure>, error -> <error>, n/a ->
-    <skipped> (the measured value and the reason in the message)."""
-    from xml.sax.saxutils import escape, quoteattr
-
-    reqs = doc["requirements"]
-    n_fail = sum(r["status"] == "fail" for r in reqs)
-    n_err = sum(r["status"] == "error" for r in reqs)
-    n_skip = sum(r["status"] == "n/a" for r in reqs)
-    head = f'tests="{len(reqs)}" failures="{n_fail}" errors="{n_err}" skipped="{n_skip}"'
-    lines = ['<?xml version="1.0" encoding="UTF-8"?>', f'<testsuites name="jetcub verify" {head}>',
-             f'<testsuite name="requirements" {head} time="{doc["provenance"]["duration_s"]:.1f}">']
-    for r in reqs:
-        name = quoteattr(f"{r['id']}: {r['title']}")
-        lines.append(f'<testcase classname="jetcub.requirements" name={name}>')
-        msg = quoteattr(f"measured {r['measured']}; threshold {r['threshold']}")
-        body = escape(json.dumps(r.get("reason", ""), default=str))
-        if r["status"] == "fail":
-            lines.append(f"<failure message={msg}>{body}</failure>")
-        elif r["status"] == "error":
-            lines.append(f"<error message={msg}>{body}</error>")
-        elif r["status"] == "n/a":
-            lines.append(f"<skipped message={msg}/>")
-        else:
-            lines.append(f"<system-out>{escape(str(r['status']))}: {escape(str(r['measured']))}</system-out>")
-        lines.append("</testcase>")
-    lines += ["</testsuite>", "</testsuites>", ""]
-    atomic_write_text(path, "\n".join(lines))
-
-
-def print_summary(doc: dict) -> None:
-    s = doc["summary"]
-    verdict = {0: "PASSED", 1: "FAILED", 3: "ERROR"}[doc["exit_code"]]
-    print(f"jetcub verify {doc['suite_version']}: {verdict} — {s['pass']} pass, {s['fail']} fail, {s['error']} error, "
-          f"{s['info']} info, {s['n/a']} n/a ({doc['provenance']['duration_s']:.0f} s, commit "
-          f"{doc['provenance']['git_commit'][:12]})")
-    for r in doc["requirements"]:
-        print(f"  {r['status'].upper():<5} {r['id']:<23} {str(r['measured'])[:160]}")
-    for o in doc.get("outputs_failed", []):
-        print(f"  OUTPUT FAILED  {o}")
-
-
-__all__ = ["run_verify", "write_junit", "print_summary", "REQUIREMENTS"]
+__all__ = ["run_verify", "REQUIREMENTS"]

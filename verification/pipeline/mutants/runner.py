@@ -403,7 +403,7 @@ def write_outputs(doc: dict, out_dir: str | Path) -> dict[str, Path]:
     from reports.html import render_report
     from reports.mutants import parse_mutants
     from reports.validation import SchemaError, _Checker
-    from verification.pipeline.verify import write_json
+    from verification.pipeline.verify_outputs import write_json
 
     out = Path(out_dir)
     paths = {"mutants.json": out / "mutants.json"}

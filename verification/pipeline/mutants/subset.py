@@ -24,7 +24,7 @@ def run_subset(out: str | Path, runs: dict[str, float], requirements: list[str])
     ``out/verdicts.json``; returns the document."""
     from reports.trace import Trace
     from verification.pipeline.campaign import Job, run_job
-    from verification.pipeline.verify import _packages, suite_version, write_json
+    from verification.pipeline.verify_outputs import _packages, suite_version, write_json
     from verification.requirements import references
     from verification.requirements import tasks as checks
     from verification.requirements.registry import error, verdicts_document
