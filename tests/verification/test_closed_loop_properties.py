@@ -37,14 +37,12 @@ from reports.trace import Trace
 from verification.lemma1.sampled import lemma1_steps
 from verification.loops.cosim import run_cosim
 from verification.search.falsify import (
-    TARGETS,
-    case_inputs,
-    closed_loop_measures,
     exploration_bundle,
     exploration_traces,
     replay,
     run_falsify,
 )
+from verification.search.falsify_case import TARGETS, case_inputs, closed_loop_measures
 from verification.search.strategies import gains, unit_vectors
 
 MAX_OFFSET = math.radians(15.0)
@@ -215,7 +213,7 @@ def test_run_falsify_files_schema_and_bit_for_bit_replay(tmp_path):
 
 def test_falsify_with_the_fmu_gives_the_direct_loop_bit_for_bit(tmp_path, controller_fmu):
     inputs = case_inputs(np.array([0.6, 0.8, 0.0]), math.radians(20.0), 41.0, 63.0)
-    from verification.search.falsify import evaluate_case
+    from verification.search.falsify_case import evaluate_case
 
     direct, _ = evaluate_case(inputs, record_links=False)
     fmu, _ = evaluate_case(dict(inputs, loop="fmu", controller_fmu=str(controller_fmu)), record_links=False)

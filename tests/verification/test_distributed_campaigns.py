@@ -29,7 +29,7 @@ import pytest
 
 from verification.cli import main
 from verification.pipeline.executor import DaskExecutor, LocalExecutor
-from verification.search import explore, falsify
+from verification.search import explore, falsify, falsify_case
 from verification.search.split import shard_seed, shard_sizes
 
 HERE = Path(__file__).resolve().parent
@@ -247,9 +247,9 @@ def test_split_searches_merge_the_same_on_every_backend(tmp_path):
     # the merge keeps the first of equal worst cases and is the extreme over every case
     lines = ref["fal_cases"]
     for prop, value, _ in ref["fal_worst"]:
-        key = next(k for k, t in falsify.TARGETS.items() if t[0] == prop)
+        key = next(k for k, t in falsify_case.TARGETS.items() if t[0] == prop)
         vals = [x["measures"][key] for x in lines if x["measures"][key] is not None]
-        assert value == (max(vals) if falsify.TARGETS[key][2] == "max" else min(vals))
+        assert value == (max(vals) if falsify_case.TARGETS[key][2] == "max" else min(vals))
 
 
 # --- falsification on STL robustness ---------------------------------------------------------------

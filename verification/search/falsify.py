@@ -1,32 +1,10 @@
 """Closed-loop falsification: search for the initial attitude and gains that
 bring the flying robot closest to breaking Lemma 1 and the rank conditions.
 
-One case: hover (``make_reference("hover")``, level attitude R_d; or another scenario that starts
-level at the home posture, ``SCENARIOS``) flown for ``horizon``
-seconds by the task-based controller with gains (c0, c1) ∈ [30, 75]², the plant starting at
-rest, rotated by an offset R_off = exp(angle S(axis)) in the inertial frame,
-``I_R_B(0) = R_off R_d`` with angle ≤ MAX_OFFSET (30°), at the home posture (``s = home``, so
-loop_setup trims the thrusts at that attitude but not the posture: a tilted robot at home
-posture does not hover exactly, which a short run tolerates). The loop is
-:func:`verification.loops.closed_loop.run_closed_loop` (direct, default) or
-:func:`verification.loops.cosim.run_cosim` with the controller FMU (``controller_fmu``); both give the
-same Trace to the last bit (Gauss-Seidel coupling).
-
-Measures of a case (:func:`closed_loop_measures`, from the Trace only) and hypothesis targets
-(TARGETS; ``target()`` maximises, so minima are negated):
-
-- ``lemma1_margin``: max over the checked control periods (verification.lemma1.sampled) of
-  ΔV_k − allowance_k — L1-CLOSED-LOOP's quantity (> 0: V rose more than the measured premise
-  residuals allow); None when no period could be checked (then ``lemma1_ok`` is None: not
-  measured, never counted as ok);
-- ``rank_ratio_min``: min over steps of σ_6/σ_1 of [A B̄] (RANK-A-BBAR, bound 1e-3);
-- ``sv3_min``: min over steps of σ_3(J̄_ω^s) (SV-JW, bound 0.1);
-- ``rot_overshoot_deg``: max over steps of the rotation error minus the initial one [deg]
-  (boundedness: the loop should not turn further away than 5° beyond where it started).
-
-Recorded too (not targeted): ``bounded`` (no divergence, finite, overshoot <= 5°, CoM error
-< 0.5 m), QP failures (``qp_failures``: OSQP did not solve, the controller held a safe input)
-and the largest OSQP iteration count. ``falsify_summary.json`` counts the cases that violate each.
+One case (its inputs, the loop it flies, its measures and the targets): verification.search.falsify_case;
+the search of one shard (:class:`FalsifyShard`, the hypothesis and psy-taliro engines):
+verification.search.falsify_search. This module plans the shards, merges their cases and worst
+cases and writes the files.
 
 Every case is a line of ``<out>/falsify_cases.jsonl`` (index, inputs, measures, the command
 that replays it); the worst case of each target is flown again with every link recorded and saved
@@ -41,14 +19,6 @@ Split searches (verification.search.split): the budget ``n`` (closed-loop runs) 
 ``split.shard_seed(seed, i)``; they run through ``map_fn`` (in this process by default, an
 executor's ``mapper`` on a pool or a Dask cluster) and merge in shard order, so the cases, their
 line numbers and the worst cases depend on (n, seed, shards) only, not on where they ran.
-
-Falsification on robustness (``stl``, :class:`verification.search.robustness.StlTarget`): the
-targets are then the STL requirements of a spec file (paper.toml or a user's), each case's
-measures carry ρ of each (``measures["stl"][id]``: rho, rho_text, status, the clause and the time
-attaining it) and hypothesis ``target()`` maximises −ρ: the search drives every selected
-requirement towards its violation (ρ < 0). ``engine="psy-taliro"`` runs psy-taliro's dual
-annealing over the same inputs and budget instead (when it is installed; see the README for which
-finds lower ρ).
 
 Found with 60 cases, seed 0, one search (direct loop, 48 s): Lemma 1 margin 1.2e-13 (at zero
 offset: rounding; no increase anywhere else the premises hold, which is in 27 of 60 cases); min
@@ -71,37 +41,15 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from reports.atomic import atomic_write_text
-from verification.search.explore import RANK_RATIO_MIN, SV_JW_MIN, python_command, read_case_line
-from verification.search.robustness import StlTarget, rho_value, stl_measures, target_score
+from verification.search.explore import python_command, read_case_line
+from verification.search.falsify_case import MAX_OFFSET, evaluate_case
+from verification.search.falsify_search import FalsifyShard, falsify_shard, measure, target_table
+from verification.search.robustness import StlTarget, rho_value
 from verification.search.split import MapFn, check_shards, serial_map, shard_seed, shard_sizes
-
-#: largest initial attitude offset of the search [rad]
-MAX_OFFSET = math.radians(30.0)
-#: CoM start position of the hover reference [m]
-#: boundedness of a run: rotation error <= initial + ROT_OVERSHOOT_MAX, CoM error < COM_ERROR_MAX
-ROT_OVERSHOOT_MAX = 5.0  # [deg]
-COM_ERROR_MAX = 0.5  # [m]
-
-#: key of the measure -> (property (requirement probed), target description, sense, slug, hypothesis label)
-TARGETS = {
-    "lemma1_margin": ("L1-CLOSED-LOOP", "closed loop: max over the checked control periods of the rise of V "
-                      "beyond what the premise residuals allow (maximised; bound 0)", "max", "lemma1",
-                      "max (dV - allowance) over checked periods"),
-    "rank_ratio_min": ("RANK-A-BBAR", "closed loop: min over steps of sigma6/sigma1 of [A Bbar] "
-                       "(minimised; bound 1e-3)", "min", "rank", "-min sigma6/sigma1 [A Bbar]"),
-    "sv3_min": ("SV-JW", "closed loop: min over steps of sigma3(Jbar_w^s) (minimised; bound 0.1)", "min", "sv3",
-                "-min sigma3(Jbar_w_s)"),
-    "rot_overshoot_deg": ("CL-BOUNDED", "closed loop: max rotation error minus the initial one [deg] "
-                          "(maximised; bound 5 deg)", "max", "bounded", "max rotation error - initial [deg]"),
-}
 
 #: budgets of :func:`exploration_bundle`: (reduced-loop explore examples per property, falsify examples)
 QUICK_BUDGET = (8, 12)
@@ -115,177 +63,8 @@ ENGINES = ("hypothesis", "psy-taliro")
 
 
 # ---------------------------------------------------------------------------------------------
-# One case
-# ---------------------------------------------------------------------------------------------
-
-
-_MODEL = {}
-
-
-def _urdf_and_model():
-    if not _MODEL:
-        from controller.model import RobotModel
-        from verification.robot.urdf import urdf_path
-
-        urdf = urdf_path()
-        _MODEL["urdf"], _MODEL["model"] = urdf, RobotModel(urdf)
-    return _MODEL["urdf"], _MODEL["model"]
-
-
-def case_inputs(axis, angle: float, c0: float, c1: float, horizon: float = 2.0, controller_fmu=None,
-                reference: str = "hover") -> dict:
-    """The JSON-able inputs of one case: offset ``axis`` (unit 3-vector, frame I) and ``angle``
-    [rad], gains c0, c1 [1/s], ``horizon`` [s], loop (``direct`` or ``fmu`` with its path), the
-    scenario flown (``reference``, one of SCENARIOS).
-    I_0 is frozen at t = 0 (``I0_refreeze`` False, Lemma 1's (15) as printed): at hover the desired
-    attitude is at rest, so the default re-freeze would redefine I_0 — and V — at every step and
-    leave no control period Lemma 1 can be checked on."""
-    return dict(axis=[float(a) for a in np.asarray(axis, dtype=float)], angle_rad=float(angle),
-                angle_deg=math.degrees(float(angle)), c0=float(c0), c1=float(c1), horizon_s=float(horizon),
-                reference=reference, I0_refreeze=False, loop="direct" if controller_fmu is None else "fmu",
-                controller_fmu=None if controller_fmu is None else str(Path(controller_fmu).resolve()))
-
-
-def start_attitude(inputs: dict, I_R_d: np.ndarray) -> np.ndarray:
-    """I_R_B(0) = R_off I_R_d, R_off = exp(angle S(axis)) (offset in the inertial frame)."""
-    from controller.frames import axis_angle_to_R
-
-    return axis_angle_to_R(np.asarray(inputs["axis"], dtype=float), inputs["angle_rad"]) @ I_R_d
-
-
-def run_case(inputs: dict, record_links: bool = True):
-    """Fly one case; returns its Trace (meta['falsify_inputs'] = inputs)."""
-    from controller.params import ControllerParams
-    from controller.references import make_reference
-
-    urdf, model = _urdf_and_model()
-    ref = make_reference(inputs["reference"])
-    initial = {"I_R_B": start_attitude(inputs, ref.sample(0.0).I_R_d), "s": model.home.copy()}
-    params = ControllerParams(c0=inputs["c0"], c1=inputs["c1"], I0_refreeze=inputs.get("I0_refreeze", True))
-    if inputs["loop"] == "fmu":
-        from verification.loops.cosim import run_cosim
-
-        trace = run_cosim(urdf, ref, params, inputs["horizon_s"], initial=initial, record_links=record_links,
-                          controller_fmu=inputs["controller_fmu"])
-    else:
-        from verification.loops.closed_loop import run_closed_loop
-
-        trace = run_closed_loop(urdf, ref, params, inputs["horizon_s"], initial=initial, record_links=record_links)
-    trace.meta["falsify_inputs"] = inputs
-    from verification.lemma1.sampled import annotate
-
-    return annotate(trace)
-
-
-def _num(x) -> float | None:
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def closed_loop_measures(trace) -> dict:
-    """The measures of one closed-loop Trace (JSON-able; non-finite numbers are None)."""
-    from verification.lemma1.sampled import lemma1_steps
-
-    t = np.asarray(trace["t"], dtype=float)
-    L = lemma1_steps(trace)
-    excess = L.dV - L.allowance
-    hold = L.checked
-    i_hold = int(np.argmax(np.where(hold, excess, -np.inf))) if hold.any() else None
-    sv = np.asarray(trace["sv_A_B"], dtype=float)
-    ratio = sv[:, -1] / sv[:, 0]
-    sv3 = np.asarray(trace["sv_Jw"], dtype=float)[:, -1]
-    rot = np.degrees(np.asarray(trace["rot_error"], dtype=float))
-    com = np.linalg.norm(np.asarray(trace["com_error"], dtype=float), axis=1)
-    i_r, i_s = int(np.nanargmin(ratio)), int(np.nanargmin(sv3))
-    finite = all(np.all(np.isfinite(np.asarray(trace[k], dtype=float)))
-                 for k in ("I_p_B", "I_R_B", "T", "u1", "u2", "s", "V"))
-    diverged = trace.meta.get("diverged")
-    qp_failures = int(np.sum(np.asarray(trace["qp_status"]) != 0))
-    qp_it = np.asarray(trace["qp_iterations"])
-    overshoot = float(np.nanmax(rot) - rot[0])
-    m = dict(
-        lemma1_margin=None if i_hold is None else _num(excess[i_hold]),
-        lemma1_margin_t=None if i_hold is None else float(L.t[i_hold]),
-        n_steps=int(L.t.size), n_hold=int(hold.sum()), n_informative=int(L.informative.sum()),
-        hold_share=float(hold.mean()) if L.t.size else 0.0,
-        rank_ratio_min=_num(ratio[i_r]), rank_ratio_t=float(t[i_r]),
-        sv3_min=_num(sv3[i_s]), sv3_t=float(t[i_s]),
-        rot_error0_deg=_num(rot[0]), rot_error_max_deg=_num(np.nanmax(rot)), rot_overshoot_deg=_num(overshoot),
-        rot_error_end_deg=_num(rot[-1]), com_error_max_m=_num(np.nanmax(com)),
-        duration_s=float(t[-1]), diverged=diverged, finite=bool(finite), qp_failures=qp_failures,
-        qp_failure_t=[float(x) for x in t[np.asarray(trace["qp_status"]) != 0][:5]],
-        qp_iterations_max=int(qp_it.max()),
-    )
-    m["bounded"] = bool(diverged is None and finite and overshoot <= ROT_OVERSHOOT_MAX
-                        and m["com_error_max_m"] is not None and m["com_error_max_m"] < COM_ERROR_MAX)
-    m["qp_ok"] = qp_failures == 0
-    m["lemma1_ok"] = None if m["lemma1_margin"] is None else m["lemma1_margin"] <= 0.0
-    m["rank_ok"] = m["rank_ratio_min"] is not None and m["rank_ratio_min"] >= RANK_RATIO_MIN
-    m["sv_ok"] = m["sv3_min"] is not None and m["sv3_min"] >= SV_JW_MIN
-    return json.loads(json.dumps(m))  # plain JSON types, exactly as a replay reads them back
-
-
-def evaluate_case(inputs: dict, record_links: bool = True, stl: StlTarget | None = None):
-    """(measures, Trace) of one case; with ``stl`` the measures carry ρ of its requirements
-    (``measures["stl"]``, :func:`verification.search.robustness.stl_measures`)."""
-    trace = run_case(inputs, record_links)
-    m = closed_loop_measures(trace)
-    if stl is not None:
-        m["stl"] = json.loads(json.dumps(stl_measures(stl, trace)))
-    return m, trace
-
-
-# ---------------------------------------------------------------------------------------------
 # The search, split into shards
 # ---------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class FalsifyShard:
-    """One independent search of a falsification: ``n_cases`` closed-loop runs seeded with ``seed``
-    (``index`` of ``n_shards``); the inputs' ranges (``max_offset`` [rad], gains [30, 75]), the
-    scenario and horizon [s], the loop (``controller_fmu``), the targets (``stl``: STL requirements,
-    None: TARGETS) and the ``engine``."""
-
-    index: int
-    n_shards: int
-    seed: int | None
-    n_cases: int
-    horizon: float = 2.0
-    controller_fmu: str | None = None
-    max_offset: float = MAX_OFFSET
-    reference: str = "hover"
-    stl: StlTarget | None = None
-    engine: str = "hypothesis"
-
-    @property
-    def group(self) -> str:  # the executor's progress lines name a job "<group> <key>"
-        return "falsify"
-
-    @property
-    def key(self) -> str:
-        return f"search {self.index + 1}/{self.n_shards} ({self.n_cases} cases)"
-
-
-def _slug(text: str) -> str:
-    return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")
-
-
-def target_table(stl: StlTarget | None) -> dict:
-    """The targets of a falsification: key -> (property, description, sense, slug, hypothesis label);
-    TARGETS, or ``rho:<id>`` per STL requirement (minimised)."""
-    if stl is None:
-        return TARGETS
-    name = Path(stl.spec).name
-    return {f"rho:{r}": (r, f"closed loop: STL robustness rho of {r} ({name}) (minimised; < 0 violates)", "min",
-                         f"rho-{_slug(r)}", f"-rho {r}") for r in stl.requirements}
-
-
-def measure(m: dict, key: str) -> float | None:
-    """The value of target ``key`` in a case's measures (ρ with ±inf; None: not measured)."""
-    if key.startswith("rho:"):
-        return rho_value(m.get("stl", {}).get(key[4:]))
-    return m[key]
 
 
 def _better(sense: str, value, best) -> bool:
@@ -318,86 +97,6 @@ def plan_falsify(n_cases: int, seed: int | None = 0, horizon: float = 2.0, contr
     fmu = None if controller_fmu is None else str(Path(controller_fmu).resolve())
     return [FalsifyShard(i, k, shard_seed(seed, i), n, float(horizon), fmu, float(max_offset), reference, stl, engine)
             for i, n in enumerate(shard_sizes(n_cases, k))]
-
-
-def falsify_shard(shard: FalsifyShard) -> dict:
-    """Run one shard's search in this process (no files): ``{"index", "records": [{"inputs",
-    "measures"}...] in the order flown, "seconds", "engine"}``. The runs record no link poses (the
-    worst cases are flown again with them)."""
-    t0 = time.perf_counter()
-    if shard.engine == "psy-taliro":
-        records = _psy_taliro_search(shard)
-    else:
-        records = _hypothesis_search(shard)
-    return dict(index=shard.index, seed=shard.seed, records=records, seconds=time.perf_counter() - t0,
-                engine=shard.engine)
-
-
-def _hypothesis_search(shard: FalsifyShard) -> list[dict]:
-    from hypothesis import HealthCheck, Phase, given, settings, target
-    from hypothesis import seed as hseed
-    from hypothesis import strategies as st
-
-    from verification.search.strategies import gains, process_independent_draws, unit_vectors
-
-    targets = target_table(shard.stl)
-    cfg = settings(max_examples=shard.n_cases, deadline=None, database=None, derandomize=False, print_blob=False,
-                   phases=[Phase.generate, Phase.target], suppress_health_check=list(HealthCheck))
-    records: list[dict] = []
-
-    @cfg
-    @given(unit_vectors(), st.floats(0.0, shard.max_offset, allow_nan=False), gains())
-    def search(axis, angle, g):
-        inputs = case_inputs(axis, angle, g[0], g[1], shard.horizon, shard.controller_fmu, shard.reference)
-        m, _ = evaluate_case(inputs, record_links=False, stl=shard.stl)
-        for key, (_, _, sense, _, label) in targets.items():
-            v = measure(m, key)
-            if v is not None:  # None: not measured in this case (no target; counted as unmeasured)
-                target(target_score(v) if key.startswith("rho:") else (v if sense == "max" else -v), label=label)
-        records.append(dict(inputs=inputs, measures=m))
-
-    with process_independent_draws():
-        (hseed(shard.seed)(search) if shard.seed is not None else search)()
-    return records
-
-
-def _psy_taliro_search(shard: FalsifyShard) -> list[dict]:
-    """psy-taliro's dual annealing (scipy's, no local search) over (u, v) -> the offset axis
-    (cases.unit_vector_from's map), the angle and the gains, minimising min over the requirements
-    of ρ (clipped to ±1e12); exactly ``n_cases`` runs."""
-    try:
-        import staliro
-        from staliro.optimizers import DualAnnealing
-    except ImportError as exc:
-        raise RuntimeError("--engine psy-taliro needs the psy-taliro package (pip install psy-taliro)") from exc
-    from verification.lemma1.cases import GAIN_RANGE, unit_vector_from
-
-    records: list[dict] = []
-
-    class Budget(Exception):
-        pass
-
-    @staliro.costfunc
-    def cost(inputs):
-        if len(records) >= shard.n_cases:
-            raise Budget
-        x = inputs.static
-        case = case_inputs(unit_vector_from(x["u"], x["v"]), x["angle"], x["c0"], x["c1"], shard.horizon,
-                           shard.controller_fmu, shard.reference)
-        m, _ = evaluate_case(case, record_links=False, stl=shard.stl)
-        records.append(dict(inputs=case, measures=m))
-        rhos = [measure(m, k) for k in target_table(shard.stl)]
-        rhos = [r for r in rhos if r is not None]
-        return -target_score(min(rhos)) if rhos else 1e12
-
-    options = staliro.TestOptions(static_inputs={"u": (0.0, 1.0), "v": (0.0, 1.0), "angle": (0.0, shard.max_offset),
-                                                 "c0": GAIN_RANGE, "c1": GAIN_RANGE},
-                                  iterations=shard.n_cases, runs=1, seed=0 if shard.seed is None else shard.seed)
-    try:
-        staliro.staliro(cost, DualAnnealing(), options)
-    except Budget:
-        pass
-    return records
 
 
 def run_shard(shard) -> dict:
