@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..bundle import Fig2Data
+from ..bundle_sections import Fig2Data
 from ..paper import JETCAT_MODELS, PAPER_FIGURES, SV_JW_MEAN, SV_JW_RANGE
 from ..trace import Trace
 from .common import (

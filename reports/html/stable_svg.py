@@ -7,7 +7,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..bundle import StableGrid1D, StableGrid2D, StableRange
+from ..bundle_sections import StableGrid1D, StableGrid2D, StableRange
 from .common import _caption, _esc, _fmt_num
 
 # --------------------------------------------------------------------------------------------

@@ -7,7 +7,8 @@ import os
 from collections.abc import Mapping
 from pathlib import Path
 
-from ..bundle import Exploration, FmuCheck, ReportBundle
+from ..bundle import ReportBundle
+from ..bundle_sections import Exploration, FmuCheck
 from ..trace import Trace
 from .common import _anchor, _esc, _fmt_num, fmt_value
 

@@ -16,7 +16,7 @@ Every tried case is appended to ``<out_dir>/cases.jsonl`` (one JSON object a lin
 index, case, measures, passed, and the exact command that re-evaluates it); ``<out_dir>/summary.json``
 holds the worst case of each property (by its score) and of each target (``worst_by_target``),
 with its command, and whether a property was falsified. :func:`worst_cases` turns a summary into
-the report's worst-case entries (reports.bundle ``WorstCase``). Hypothesis' example database lives
+the report's worst-case entries (reports.bundle_sections ``WorstCase``). Hypothesis' example database lives
 in ``<out_dir>/hypothesis-db`` (reused by the next run) unless ``database=False``, which makes a
 run depend on its seed only.
 
@@ -329,7 +329,7 @@ def run_explore(n_examples: int, out_dir, seed: int | None = 0, horizon: float =
 
 def worst_cases(summary: dict) -> list[dict]:
     """The worst case of every target of a :func:`run_explore` summary, as the report's
-    worst-case entries (reports.bundle ``WorstCase``: property, target, value, inputs,
+    worst-case entries (reports.bundle_sections ``WorstCase``: property, target, value, inputs,
     reproduce, trace = None)."""
     out = []
     for prop, info in summary["properties"].items():

@@ -10,7 +10,7 @@ Every case is a line of ``<out>/falsify_cases.jsonl`` (index, inputs, measures, 
 that replays it); the worst case of each target is flown again with every link recorded and saved
 as a Trace, ``<out>/falsify_worst_<slug>.npz`` (slug: lemma1, rank, sv3, bounded, rho-<id>; the
 file stem is the trace label in the report bundle). :func:`run_falsify` returns the report's
-``exploration`` schema (reports.bundle.Exploration). :func:`exploration_bundle` runs the
+``exploration`` schema (reports.bundle_sections.Exploration). :func:`exploration_bundle` runs the
 reduced-loop exploration (verification.search.explore) and this search and writes both as
 ``<out>/exploration.json``.
 
@@ -230,7 +230,7 @@ def run_falsify(n_examples: int, out_dir, seed: int | None = 0, horizon: float =
     ``shards`` independent searches run through ``map_fn`` (default: one after the other in this
     process), with ``target()`` on each target (TARGETS, or ρ of ``stl``'s requirements); write
     ``falsify_cases.jsonl``, the worst cases' Traces and ``falsify_summary.json`` (with counts)
-    under ``out_dir``; return the exploration summary (reports.bundle ``Exploration`` form).
+    under ``out_dir``; return the exploration summary (reports.bundle_sections ``Exploration`` form).
     ``seed`` (None: hypothesis' own randomness) fixes the search: no example database is used, so
     a rerun with the same seed and shards gives the same cases on any executor. ``quick`` only
     names the profile (the budget is ``n_examples``)."""
@@ -263,7 +263,7 @@ def exploration_bundle(out_dir, quick: bool, seed: int | None = 0, *, jobs: int 
                        map_fn: MapFn | None = None, shards: int | None = None) -> dict:
     """The reduced-loop exploration (verification.search.explore: L1-REDUCED and the rank conditions at
     random states, in ``out_dir/explore``) and the closed-loop falsification (:func:`run_falsify`,
-    files in ``out_dir``), their worst cases merged into one reports.bundle ``Exploration`` dict,
+    files in ``out_dir``), their worst cases merged into one reports.bundle_sections ``Exploration`` dict,
     written atomically to ``out_dir/exploration.json`` and returned.
 
     Budgets: QUICK_BUDGET when ``quick``, FULL_BUDGET otherwise; ``n_explore`` (per property) and
