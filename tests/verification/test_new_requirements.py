@@ -160,3 +160,27 @@ def test_the_plant_oracle_sees_what_the_jets_and_gravity_do(snapshot, tmp_path, 
         res = _in_copy(snapshot, name, _ORACLE, tmp_path)
         assert not res["passed"] and res["rate"] > least, (name, res)
         assert res["rest"] < 1e-9, (name, res)  # the kinematics agree: only the momentum rate sees these
+
+
+def test_the_non_stl_thresholds_are_written_from_the_constants_the_checks_use():
+    """L1-REDUCED, L1-LOCAL, L1-CLOSED-LOOP, FIG2-COMPARISON and STABLE-RANGE state their thresholds
+    from the checks' constants: changed constants change the prose (in a fresh interpreter)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import math\n"
+        "from verification.lemma1 import checks, sampled\n"
+        "import controller.paper as paper\n"
+        "checks.VDOT_TOL = 3e-7; checks.LOCAL_RATE_MARGIN = 2.5; checks.REDUCED_MAX_INITIAL = math.radians(100)\n"
+        "sampled.ROUNDING_ULPS = 128\n"
+        "paper.STABLE_RANGES = dict(paper.STABLE_RANGES, c2=(25.0, 55.0))\n"
+        "import verification.requirements.figures as fig; fig.FIG2_WINDOW = 4.0\n"
+        "from verification.requirements.registry import REQUIREMENTS\n"
+        "by = {r.id: r.threshold for r in REQUIREMENTS}\n"
+        "print(by['L1-REDUCED']); print(by['L1-LOCAL']); print(by['L1-CLOSED-LOOP']); print(by['FIG2-COMPARISON'])\n"
+        "print(by['STABLE-RANGE'])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert "V̇ <= 3e-07·max(1,V)" in out and "errors up to 100°" in out
+    assert "<= 2.5 × ln(θ0/1°)" in out and "128ε|V|" in out and "every 4 s window" in out
+    assert "25 <= c2 <= 55" in out

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from controller.paper import STABLE_RANGES
+from verification.requirements.figures import FIG2_WINDOW
 from verification.requirements.registry import Verdict, error
 
 #: ours: a run is "stable" when it reaches its end without divergence or QP failure and neither
@@ -19,8 +20,6 @@ from verification.requirements.registry import Verdict, error
 STABLE_ROT_MAX = math.radians(90.0)  # [rad]
 STABLE_ROT_STRICT = math.radians(20.0)  # [rad]
 STABLE_COM_MAX = 1.0  # [m]
-#: ours: the windows in which FIG2 compares the mean rotation-error norms
-FIG2_WINDOW = 5.0  # [s]
 #: the controllers of FIG2 (label -> kind, ControllerParams fields): the paper's two, and our
 #: baseline variant with the angular feed-forward
 FIG2_CONTROLLERS = {"task-based": ("task-based", {}), "momentum-based": ("momentum-based", {}),

@@ -37,6 +37,8 @@ ATTITUDE_SETTLE = RAMP_DURATION  # [s]
 #: ours: Task 2 is back under the bound this long after the stop ends ("after few seconds")
 TASK2_RECOVERY = 5.0  # [s]
 TASK2_RECOVERY_START = MANOEUVRE_START + MANOEUVRE_DURATION + TASK2_RECOVERY  # [s] = 12 s
+#: ours: the windows in which FIG2 compares the mean rotation-error norms
+FIG2_WINDOW = 5.0  # [s]
 MAX_VIOLATIONS = 20  # violations listed per figure (the count is always complete)
 #: n/a: the figure reads a row the controller under test does not output (a foreign controller FMU
 #: without that optional output: Trace meta['absent_rows'] names it)

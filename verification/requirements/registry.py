@@ -20,12 +20,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from controller.paper import JETCAT_MODELS
+from controller.paper import JETCAT_MODELS, STABLE_RANGES
+from controller.references import ChirpReference
+from verification.lemma1 import checks as _l1
+from verification.lemma1.sampled import ROUNDING_ULPS
 from verification.loops.imperfections import AXES
 from verification.requirements import baselines as _baselines
 from verification.requirements import references as _references
 from verification.requirements import stl
-from verification.requirements.figures import TASK2_RECOVERY
+from verification.requirements.figures import FIG2_WINDOW, TASK2_RECOVERY
 from verification.requirements.fmu_checks import STATE_STEPS
 
 STATUSES = ("pass", "fail", "info", "error", "n/a")
@@ -48,6 +51,18 @@ STL_REQUIREMENTS = tuple(stl.requirement_groups([s for s in SUITE_SPECS if not s
 
 def _stl(rid: str) -> str:
     return stl.requirement_threshold(SUITE_SPECS, rid)
+
+
+def _deg(rad: float) -> str:
+    return f"{math.degrees(rad):g}°"
+
+
+def _range(*names: str) -> str:
+    """``30 <= c0, c1 <= 75`` from controller.paper.STABLE_RANGES (the names share one range)."""
+    lo, hi = STABLE_RANGES[names[0]]
+    if any(STABLE_RANGES[n] != (lo, hi) for n in names):
+        raise ValueError(f"STABLE_RANGES of {names} differ; give each its own range")
+    return f"{lo:g} <= {', '.join(names)} <= {hi:g}"
 
 
 @dataclass(frozen=True)
@@ -111,7 +126,8 @@ REQUIREMENTS = [
                 _stl("SV-JW") + " (ours); means compared with the paper's", needs=("sv_Jw",)),
     Requirement("L1-CLOSED-LOOP", "Along Tasks 1-3, V (21) rises over no held control period more than the "
                 "measured premise residuals allow", "Lemma 1, eqs. (15), (17c), (20)-(23) in the sampled loop",
-                "ΔV_k <= Δt·[(c0+c1)|I_0⁻¹||r15||skv| + |h̃̇+skv+h̃|·(|r20| + |h_B||I_0⁻¹||ṙ15|)] + 64ε|V| "
+                "ΔV_k <= Δt·[(c0+c1)|I_0⁻¹||r15||skv| + |h̃̇+skv+h̃|·(|r20| + |h_B||I_0⁻¹||ṙ15|)] + "
+                f"{ROUNDING_ULPS}ε|V| "
                 "(every term measured)", needs=("V", "V_plus", "V3", "V3_plus", "eq20_residual_w")),
     Requirement("L1-COVERAGE", "Share of control periods where Lemma 1's premises hold well enough that it "
                 "predicts a decrease, per task and phase; the λ_m trade-off", "ours (Lemma 1's premises)",
@@ -119,19 +135,23 @@ REQUIREMENTS = [
                 needs=("V", "V_plus")),
     Requirement("L1-REDUCED", "Along the reduced loop (17)+(18), V̇ <= 0; (22) equals (23); V̇ matches dV/dt",
                 "Lemma 1, eqs. (17), (18), (21)-(23)",
-                "V̇ <= 1e-9·max(1,V); |(22)-(23)| <= 1e-9 rel.; |V̇ - dV/dt| <= 1e-3 rel.; errors up to 120°"),
+                f"V̇ <= {_l1.VDOT_TOL:g}·max(1,V); |(22)-(23)| <= {_l1.EQ22_23_RTOL:g} rel.; |V̇ - dV/dt| <= "
+                f"{_l1.DVDT_RTOL:g} rel.; errors up to {math.degrees(_l1.REDUCED_MAX_INITIAL):g}°"),
     Requirement("L1-LOCAL", "In the reduced loop the rotation error falls below 1° no later than the linear "
                 "analysis predicts for that gain, with margin", "ours: a rate from the linearised loop (Lemma 1 "
-                "states local convergence, no rate)", "t(1°) <= 1.5 × ln(θ0/1°)/λ_slow(c0, c1), θ0 up to 60°"),
+                "states local convergence, no rate)", f"t({_deg(_l1.LOCAL_ANGLE_TOL)}) <= {_l1.LOCAL_RATE_MARGIN:g} × "
+                f"ln(θ0/{_deg(_l1.LOCAL_ANGLE_TOL)})/λ_slow(c0, c1), "
+                f"θ0 up to {_deg(_l1.LOCAL_MAX_INITIAL)}"),
     Requirement("EQ18A-INERTIA", "Reduced loop with ^{G[B]}I in the c1 term of (18a), as printed: worst V̇",
                 "eq. (18a) as printed", "informational", informational=True),
     Requirement("LINEAR-ANALYSIS", "Eigenvalues and damping of the linearised attitude loop over c0 x c1",
                 "eqs. (17)-(18); the remark on c1 = 2√c0 (Sec. IV B)", "informational", informational=True),
     Requirement("FIG2-COMPARISON", "Chirp experiments with random gains: all stable; the task-based controller "
                 "beats the baseline, and the baseline beats holding R_d(0), in every window", "Sec. IV B, Fig. 2",
-                "every run stable; mean rotation error lower in every 5 s window, both comparisons"),
+                f"every run stable; mean rotation error lower in every {FIG2_WINDOW:g} s window, both comparisons"),
     Requirement("STABLE-RANGE", "The paper's gain ranges are stable over the whole chirp", "Sec. IV B",
-                "every grid point inside 30 <= c0, c1 <= 75 and 20 <= c2 <= 60 stable (40 s chirp)"),
+                f"every grid point inside {_range('c0', 'c1')} and {_range('c2')} stable "
+                f"({ChirpReference.duration:g} s chirp)"),
     Requirement("PAPER-AS-PRINTED-TASK1", "Task 1 flown with every option as printed", "Sec. III as printed",
                 "informational", informational=True),
     Requirement("PAPER-AS-PRINTED-TASK2", "Task 2 flown with every option as printed", "Sec. III as printed",
