@@ -167,6 +167,21 @@ def test_rank_fails_for_a_start_with_the_engines_at_idle(urdf):
     assert sv.status == "pass"  # J̄ω^s does not depend on the thrusts
 
 
+def test_sv_jw_fails_when_the_smallest_singular_value_drops_below_its_bound(nominal):
+    """SV-JW: σ3(J̄ω^s) at one control step of Task 1 set below the 0.1 bound (a posture where the
+    joints lose an angular direction) fails the requirement at that step; RANK-A-BBAR is unaffected."""
+    _, traces = nominal
+    tr = dataclasses.replace(traces["task1"], rows=dict(traces["task1"].rows))
+    sv = np.array(tr.rows["sv_Jw"], dtype=float, copy=True)
+    k = len(sv) // 2
+    sv[k, -1] = 0.05
+    tr.rows["sv_Jw"] = sv
+    rank, sv_jw = checks.check_rank_and_sv({"task1": tr}, {})
+    assert rank.status == "pass"
+    assert sv_jw.status == "fail" and sv_jw.value == pytest.approx(0.05), sv_jw.measured
+    assert sv_jw.violations[0][0] == "task1" and sv_jw.violations[0][1] == pytest.approx(float(tr.rows["t"][k]))
+
+
 def test_lemma1_closed_loop_fails_with_the_printed_mapping_and_errors_without_V(urdf, nominal):
     """L1-CLOSED-LOOP: with the Remark's ^{G[I]}ḧ* = R ^{G[B]}ḧ* (mapping="paper") V rises far
     beyond what the residuals allow; the momentum-based controller has no V: error."""
