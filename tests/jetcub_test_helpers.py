@@ -1,7 +1,12 @@
-"""Random states for the tests (a module of its own: several test folders have a conftest.py,
-so ``from conftest import ...`` would be ambiguous)."""
+"""Helpers shared by test folders: random states, an FMU with an edited modelDescription (a module
+of its own: several test folders have a conftest.py, so ``from conftest import ...`` would be
+ambiguous)."""
 
 from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
 
 import numpy as np
 
@@ -24,3 +29,16 @@ def random_state(rng: np.random.Generator, lower: np.ndarray, upper: np.ndarray,
         I_v_B=speed * rng.standard_normal(3), I_omega_B=speed * rng.standard_normal(3),
         ds=speed * rng.standard_normal(n),
     )
+
+
+def fmu_variant(src: Path, dst: Path, edit) -> Path:
+    """A copy of the FMU ``src`` whose modelDescription.xml ``edit(root)`` changed."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            if item.filename == "modelDescription.xml":
+                root = ET.fromstring(data)
+                edit(root)
+                data = ET.tostring(root, encoding="utf-8", xml_declaration=True)
+            zout.writestr(item, data)
+    return dst

@@ -16,11 +16,11 @@ import subprocess
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
-import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+from jetcub_test_helpers import fmu_variant
 
 from verification.requirements import fmu_contract as fc
 from verification.requirements import fmu_interface as fi
@@ -56,19 +56,6 @@ def build_example(out, *args) -> Path:
 @pytest.fixture(scope="module")
 def example_fmu(tmp_path_factory):
     return build_example(tmp_path_factory.mktemp("example"))
-
-
-def variant(src: Path, dst: Path, edit) -> Path:
-    """A copy of the FMU ``src`` whose modelDescription.xml ``edit(root)`` changed."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            data = zin.read(item)
-            if item.filename == "modelDescription.xml":
-                root = ET.fromstring(data)
-                edit(root)
-                data = ET.tostring(root, encoding="utf-8", xml_declaration=True)
-            zout.writestr(item, data)
-    return dst
 
 
 def scalar(root, name: str):
@@ -268,7 +255,7 @@ VARIANTS = {
 @pytest.mark.parametrize("case", sorted(VARIANTS))
 def test_nonconforming_example_variants_are_rejected(case, example_fmu, names, tmp_path):
     edit, expected = VARIANTS[case]
-    bad = variant(example_fmu, tmp_path / "PdHoverController.fmu", edit)
+    bad = fmu_variant(example_fmu, tmp_path / "PdHoverController.fmu", edit)
     problems = fi.check_interface(bad, *names)
     text = "\n".join(problems)
     for fragment in expected:
@@ -285,11 +272,11 @@ def test_nonconforming_step_size_build(tmp_path, names, urdf):
 
 
 def test_orientation_matrix_needs_its_parameter(shipped_fmu, names, tmp_path):
-    bad = variant(shipped_fmu, tmp_path / "JetcubController.fmu", rename("orientation_input", "orientation"))
+    bad = fmu_variant(shipped_fmu, tmp_path / "JetcubController.fmu", rename("orientation_input", "orientation"))
     assert fi.check_interface(bad, *names) == [
         ("inputs I_R_B_* are declared without the String parameter 'orientation_input' ('quaternion' or 'matrix'): "
          "the suite cannot tell which orientation input the FMU reads")]
-    partial = variant(shipped_fmu, tmp_path / "partial.fmu", rename("qp_u1_left_arm", "qp_u1_la"))
+    partial = fmu_variant(shipped_fmu, tmp_path / "partial.fmu", rename("qp_u1_left_arm", "qp_u1_la"))
     assert fi.available_optional(partial)["u1_qp"] is False
     assert "missing optional output qp_u1_left_arm" in "\n".join(fi.check_interface(partial, *names))
 
@@ -302,7 +289,7 @@ def test_a_built_in_reference_must_be_one_the_suite_flies(shipped_fmu, names, tm
     def circle(root):
         scalar(root, "reference")[0].set("start", "circle")
 
-    bad = variant(shipped_fmu, tmp_path / "JetcubController.fmu", circle)
+    bad = fmu_variant(shipped_fmu, tmp_path / "JetcubController.fmu", circle)
     assert fi.check_interface(bad, *names) == [
         "parameter reference has start value 'circle'; without the reference inputs it must name a built-in reference "
         "(hover, task1, task2, task3, chirp), which the suite sets to each scenario"]

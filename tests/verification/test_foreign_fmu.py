@@ -11,12 +11,11 @@ import hashlib
 import json
 import subprocess
 import sys
-import xml.etree.ElementTree as ET
-import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+from jetcub_test_helpers import fmu_variant
 
 from reports.trace import Trace
 from reports.verdicts import validate_verdicts
@@ -57,19 +56,6 @@ def foreign_run(example_fmu, tmp_path_factory):
 
 def _by_id(out: Path) -> dict:
     return {r["id"]: r for r in json.loads((out / "verdicts.json").read_text())["requirements"]}
-
-
-def variant(src: Path, dst: Path, edit) -> Path:
-    """A copy of the FMU ``src`` whose modelDescription.xml ``edit(root)`` changed."""
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            data = zin.read(item)
-            if item.filename == "modelDescription.xml":
-                root = ET.fromstring(data)
-                edit(root)
-                data = ET.tostring(root, encoding="utf-8", xml_declaration=True)
-            zout.writestr(item, data)
-    return dst
 
 
 def _var(root, name):
@@ -189,7 +175,7 @@ def test_fmu_check_interface_lists_the_optional_outputs_and_the_n_a_requirements
 @pytest.mark.parametrize("case", sorted(NON_CONFORMING))
 def test_a_non_conforming_fmu_is_rejected_by_both_commands(case, example_fmu, tmp_path, capsys):
     edit, problem = NON_CONFORMING[case]
-    bad = variant(example_fmu, tmp_path / "PdHoverController.fmu", edit)
+    bad = fmu_variant(example_fmu, tmp_path / "PdHoverController.fmu", edit)
     assert main(["fmu", "check", "--interface", str(bad)]) == 1
     assert problem in capsys.readouterr().out
     out = tmp_path / "out"
