@@ -3,7 +3,7 @@
 #               jetcub's exit code: 0 all pass, 1 a requirement failed (both: make succeeds — the
 #               verdicts are in the report), 2 usage, 3 not measured / an output failed (make fails)
 # make test   : the test suite (same environment)
-# make lint   : ruff over every package (the rules are in pyproject.toml)
+# make lint   : ruff over every package, mypy over the five packages (rules in pyproject.toml)
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -33,6 +33,7 @@ test: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check plant controller fmus verification reports tests benchmarks examples
+	$(BIN)/mypy
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_plant.py --json $(OUT)/bench/plant.json

@@ -46,6 +46,7 @@ Rotation vectors r = θ a (unit axis a, angle θ [rad]): :func:`so3_exp`, :func:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -206,7 +207,7 @@ ATTITUDE_YAW_OFFSET = math.pi  # [rad] F = I turned by π about z_I; see the mod
 I_R_F = rpy_to_R(0.0, 0.0, ATTITUDE_YAW_OFFSET)  # rotation of the flight frame F in I
 
 
-def attitude_to_R(rpy: np.ndarray) -> np.ndarray:
+def attitude_to_R(rpy: Sequence[float] | np.ndarray) -> np.ndarray:
     """I_R_B (root_link) of the scenario attitude rpy = (roll, pitch, yaw) [rad] (module docstring)."""
     r, p, y = (float(a) for a in rpy)
     return rpy_to_R(r, p, y + ATTITUDE_YAW_OFFSET)

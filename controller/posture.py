@@ -14,6 +14,8 @@ feedforward (ControllerParams.posture_momentum_ff) needs.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 
@@ -30,7 +32,7 @@ class PostureSchedule:
         w = min(max(float(pitch / self.pitch0), 0.0), 1.0)  # 1 at the start pitch, 0 at level (NaN stays NaN)
         return w * self.s_start + (1.0 - w) * self.s_home
 
-    def jets(self, pitch_d) -> tuple:
+    def jets(self, pitch_d: Sequence[float] | np.ndarray) -> tuple[np.ndarray, ...]:
         """(s_r, ds_r/dt, d²s_r/dt², d³s_r/dt³) [rad/s^k] from the reference pitch and its first
         three time derivatives ``pitch_d`` [rad/s^k] (rates zero where the blend weight is clipped)."""
         s_r = self(float(pitch_d[0]))

@@ -17,10 +17,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import osqp
 from scipy import sparse
+
+from .linalg import _all, _or
 
 
 @dataclass(frozen=True)
@@ -51,16 +54,6 @@ try:  # numpy.einsum without its Python wrapper (numpy.einsum calls it so when o
     from numpy._core.multiarray import c_einsum as _einsum
 except ImportError:
     _einsum = np.einsum
-
-
-def _all(x) -> bool:
-    """x.all() as ndarray.all computes it (logical_and over every axis), without its Python wrapper."""
-    return np.logical_and.reduce(x, axis=None)
-
-
-def _or(x) -> bool:
-    """x.any(), likewise (logical_or over every axis)."""
-    return np.logical_or.reduce(x, axis=None)
 
 
 def _abs_max(x: np.ndarray) -> float:
@@ -112,8 +105,8 @@ class DenseQP:
         self._single_flat = single * n_var + C_mask[single].argmax(axis=1)
         self._single_rows, self._multi_rows = _as_slice(single), _as_slice(multi)
         self._eps, self._max_iter = eps, max_iter
-        self._solver = None
-        self._ext = None  # the OSQP extension's solver object, after set-up
+        self._solver: Any = None  # osqp.OSQP, after set-up
+        self._ext: Any = None  # the OSQP extension's solver object, after set-up
         self._infty = float(osqp.constant("OSQP_INFTY"))
 
     def solve(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, l: np.ndarray, u: np.ndarray,

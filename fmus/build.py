@@ -12,7 +12,8 @@ rename). What goes into an FMU:
   ``jetcub_controller_<hash>`` / ``jetcub_plant_<hash>``: pythonfmu caches slave modules in
   ``sys.modules``, so distinct names let both FMUs, and two builds of one, live in one process;
 - the project code it needs, as the package ``jetcub_<kind>_lib_<hash>`` in ``resources/``
-  (``controller/`` or ``plant/``, plus ``fmus/fmi_layer.py``): the slave imports these bundled
+  (``controller/`` or ``plant/``, plus the FMI layer ``fmus/fmi_*.py`` and, for the controller,
+  ``fmus/controller_interface.py``): the slave imports these bundled
   copies, never whatever ``controller`` the host process may have imported;
 - ``resources/robot.urdf``, ``resources/jetcub_bundle.json`` (package name, source hash),
   ``resources/requirements.txt`` (the Python packages the FMU needs, minimum = the versions built
@@ -73,6 +74,7 @@ import warnings
 import zipfile
 from importlib.metadata import version
 from pathlib import Path
+from typing import Any, TypedDict
 
 from reports.atomic import atomic_path
 
@@ -81,20 +83,37 @@ ROOT = HERE.parent
 DEFAULT_OUT = HERE / "build"
 SHIM = HERE / "fmi2_status_shim.c"
 
-#: per FMU: slave script, model identifier (= class name), bundled project packages, pip requirements
-#: and the top-level modules they provide (checked by the shim before pythonfmu imports the slave)
-FMUS = {
-    "controller": dict(script=HERE / "controller_fmu.py", model="JetcubController", packages=("controller",),
-                       requirements=("numpy", "scipy", "pin", "osqp"), imports=("numpy", "scipy", "pinocchio", "osqp"),
-                       options=dict(canHandleVariableCommunicationStepSize=False)),
-    "plant": dict(script=HERE / "plant_fmu.py", model="JetcubPlant", packages=("plant",),
-                  requirements=("numpy", "dartpy"), imports=("numpy", "dartpy"), options={}),
+
+class FmuSpec(TypedDict):
+    """What defines one FMU (see :data:`FMUS`)."""
+
+    script: Path
+    model: str
+    packages: tuple[str, ...]
+    layer: tuple[str, ...]
+    requirements: tuple[str, ...]
+    imports: tuple[str, ...]
+    options: dict[str, bool]
+
+
+#: per FMU: slave script, model identifier (= class name), bundled project packages, the fmus modules
+#: it imports besides LAYER_FILES, pip requirements and the top-level modules they provide (checked
+#: by the shim before pythonfmu imports the slave), and pythonfmu build options
+FMUS: dict[str, FmuSpec] = {
+    "controller": FmuSpec(script=HERE / "controller_fmu.py", model="JetcubController", packages=("controller",),
+                          layer=("fmus/controller_interface.py",), requirements=("numpy", "scipy", "pin", "osqp"),
+                          imports=("numpy", "scipy", "pinocchio", "osqp"),
+                          options=dict(canHandleVariableCommunicationStepSize=False)),
+    "plant": FmuSpec(script=HERE / "plant_fmu.py", model="JetcubPlant", packages=("plant",), layer=(),
+                     requirements=("numpy", "dartpy"), imports=("numpy", "dartpy"), options={}),
 }
 #: environment variables the shim reads in a host without Python (see the module docstring)
 ENV_PYTHON = "JETCUB_FMU_PYTHON"
 ENV_LIBPYTHON = "JETCUB_FMU_LIBPYTHON"
 PYTHON_RECORD = "jetcub_python.json"
-LAYER_FILES = ("fmus/__init__.py", "fmus/fmi_layer.py")
+#: the FMI layer every FMU bundles (the slaves import it from the bundle)
+LAYER_FILES = ("fmus/__init__.py", "fmus/fmi_declarations.py", "fmus/fmi_variables.py", "fmus/fmi_layer.py",
+               "controller/numerics.py")  # the floating-point pin, read by both slaves before numpy
 
 _BUILD = """
 import sys
@@ -107,10 +126,10 @@ FmuBuilder.build_FMU(script, dest=dest, project_files=files, documentation_folde
 
 def _bundled_files(kind: str) -> list[str]:
     """Project files (paths relative to the repository root) bundled in the FMU ``kind``."""
-    files = list(LAYER_FILES)
+    files = list(LAYER_FILES) + list(FMUS[kind]["layer"])
     for pkg in FMUS[kind]["packages"]:
         files += sorted(str(p.relative_to(ROOT)) for p in (ROOT / pkg).glob("*.py"))
-    return files
+    return list(dict.fromkeys(files))  # controller/numerics.py is also in the controller package
 
 
 def source_hash(kind: str, urdf: Path) -> str:
@@ -146,7 +165,7 @@ def _libpython(version: str) -> tuple[str, str]:
     return "", (names[0] if cfg("Py_ENABLE_SHARED") and names else "")
 
 
-def python_environment() -> dict:
+def python_environment() -> dict[str, Any]:
     """What an FMU built by this interpreter records about it (see the module docstring)."""
     version = f"{sys.version_info[0]}.{sys.version_info[1]}"
     lib, soname = _libpython(version)
@@ -163,7 +182,7 @@ def _c_string(text: str) -> str:
     return '"' + "".join(chr(b) if chr(b) in safe else f"\\{b:03o}" for b in text.encode()) + '"'
 
 
-def _embedding(env: dict) -> str:
+def _embedding(env: dict[str, Any]) -> str:
     """'' if an FMU built here can start its own Python in a host without one, else why not."""
     if not env["python_h"]:
         return f"Python.h not found in {sysconfig.get_paths()['include']} (install the Python {env['version']} headers)"
@@ -172,7 +191,7 @@ def _embedding(env: dict) -> str:
     return ""
 
 
-def _shim_header(kind: str, env: dict) -> str:
+def _shim_header(kind: str, env: dict[str, Any]) -> str:
     """The generated header with what the shim records (fmi2_status_shim.c's JETCUB_* macros)."""
     spec = FMUS[kind]
     values = {"JETCUB_FMU_NAME": f"{spec['model']}.fmu",
@@ -187,7 +206,7 @@ def _shim_header(kind: str, env: dict) -> str:
     return "/* generated by fmus/build.py */\n" + "\n".join(lines) + "\n"
 
 
-def _compile_shim(kind: str, inner_name: str, out: Path, env: dict) -> None:
+def _compile_shim(kind: str, inner_name: str, out: Path, env: dict[str, Any]) -> None:
     import fmpy
 
     include = Path(fmpy.__file__).parent / "c-code"
@@ -216,7 +235,7 @@ def _documentation(kind: str, folder: Path) -> None:
         f"</pre></body></html>\n")
 
 
-def build_fmu(kind: str, urdf, out_dir=None) -> Path:
+def build_fmu(kind: str, urdf: str | os.PathLike[str], out_dir: str | os.PathLike[str] | None = None) -> Path:
     """Build the FMU ``kind`` ('controller' or 'plant') into ``out_dir`` (default fmus/build)."""
     if kind not in FMUS:
         raise ValueError(f"build_fmu: kind = {kind!r}; expected one of {', '.join(FMUS)}")
@@ -275,6 +294,6 @@ def build_fmu(kind: str, urdf, out_dir=None) -> Path:
     return out_dir / f"{spec['model']}.fmu"
 
 
-def build_all(urdf, out_dir=None) -> list[Path]:
+def build_all(urdf: str | os.PathLike[str], out_dir: str | os.PathLike[str] | None = None) -> list[Path]:
     """Both FMUs: [JetcubController.fmu, JetcubPlant.fmu] in ``out_dir`` (default fmus/build)."""
     return [build_fmu(kind, urdf, out_dir) for kind in FMUS]

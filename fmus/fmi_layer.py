@@ -3,13 +3,10 @@
 pythonfmu 0.7 provides the FMI C API and forwards every call to a Python ``Fmi2Slave``. This
 module adds, in one place, what its defaults lack:
 
-- **Declarations** (:class:`Group`): every variable has a description with its unit and frame, a
-  unit from the model description's UnitDefinitions, and a valid causality / variability /
-  initial combination (FMI 2.0 §2.2.7, table of combinations); Real start values are written with
-  17 significant digits (exact round trip, pythonfmu writes 16); the ModelStructure lists every
-  output with ``dependencies=""`` (outputs change only in fmi2DoStep: no direct feedthrough) and
-  every ``initial="calculated"`` output in InitialUnknowns with the parameters it depends on
-  (§2.2.8). Result: ``fmpy.validate_fmu`` and ``fmutool -check`` report no problems.
+- **Declarations** (:class:`fmus.fmi_declarations.Group`, declared with :meth:`Fmi2Slave.declare`):
+  units, frames, valid causality / variability / initial combinations, exact start values and a
+  full ModelStructure in the model description (:mod:`fmus.fmi_declarations`); the values, read
+  and written by fmi2Get*/fmi2Set* (:mod:`fmus.fmi_variables`, the base class).
 - **Guarded calls**: a Python exception never reaches pythonfmu's C++ wrapper, which would turn
   it into fmi2Fatal *and* release the instance's Python objects (a later call then uses freed
   memory). A rejected call logs an error message naming the variable, the value and what was
@@ -34,98 +31,23 @@ from __future__ import annotations
 
 import json
 import math
-import traceback
-import uuid
-from dataclasses import dataclass
-from pathlib import Path
-from xml.etree.ElementTree import Element, SubElement
+from dataclasses import fields
+from typing import Any, TypeVar
 
 import numpy as np
-import pythonfmu
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Variability, Integer, Real, String
-from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
-REAL, INTEGER, BOOLEAN, STRING = "Real", "Integer", "Boolean", "String"
-PARAMETER, INPUT, OUTPUT = "parameter", "input", "output"
-FIXED, TUNABLE, DISCRETE, CONTINUOUS = "fixed", "tunable", "discrete", "continuous"
-EXACT, CALCULATED = "exact", "calculated"
+from .fmi_declarations import PYTHON_TYPES, SlaveError
+from .fmi_variables import FAILED, INITIALIZATION, STEPPING, TERMINATED, VariableSlave
 
 #: tolerance on communication points and step sizes [s]: 1 ns, the time resolution of libcosim
 TIME_TOL = 1e-9
+#: the ``format`` of a jetcub FMU state
+STATE_FORMAT = "jetcub-fmu-state-1"
 
-INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED, FAILED = (
-    "instantiated", "initialization mode", "stepping", "terminated", "failed")
-
-#: SI base-unit exponents (FMI 2.0 §2.2.2 UnitDefinitions) of the units used by jetcub's FMUs
-UNITS: dict[str, dict[str, int]] = {
-    "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1},
-    "N": {"kg": 1, "m": 1, "s": -2}, "N/s": {"kg": 1, "m": 1, "s": -3}, "s": {"s": 1},
-    "1/s": {"s": -1}, "1/s2": {"s": -2}, "kg.m2": {"kg": 1, "m": 2}, "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
-    "N.m": {"kg": 1, "m": 2, "s": -2}, "N.m/s": {"kg": 1, "m": 2, "s": -3}, "s2/N2": {"kg": -2, "m": -2, "s": 6},
-    "1": {},
-}
-
-_TYPES = {REAL: Real, INTEGER: Integer, BOOLEAN: Boolean, STRING: String}
-_PY = {REAL: float, INTEGER: int, BOOLEAN: bool, STRING: str}
-_CAUSALITY = {PARAMETER: Fmi2Causality.parameter, INPUT: Fmi2Causality.input, OUTPUT: Fmi2Causality.output}
-_VARIABILITY = {FIXED: Fmi2Variability.fixed, TUNABLE: Fmi2Variability.tunable,
-                DISCRETE: Fmi2Variability.discrete, CONTINUOUS: Fmi2Variability.continuous}
-_INITIAL = {EXACT: Fmi2Initial.exact, CALCULATED: Fmi2Initial.calculated, None: None}
+T = TypeVar("T")
 
 
-@dataclass(frozen=True)
-class Group:
-    """A block of scalar FMU variables named ``f"{prefix}_{label}"`` (or ``prefix`` if no labels).
-
-    Values live in ``slave.values[prefix]``: a float array for Real groups with labels, else a
-    scalar. ``description`` may contain ``{label}``; it must give the unit and the frame.
-    ``start``: default value(s). ``choices``: allowed String values. ``depends``: for
-    ``initial="calculated"`` outputs, the parameter prefixes they are computed from.
-    """
-
-    prefix: str
-    labels: tuple[str, ...]
-    type: str
-    causality: str
-    variability: str
-    description: str
-    unit: str | None = None
-    start: object = 0.0
-    initial: str | None = None
-    choices: tuple[str, ...] | None = None
-    depends: tuple[str, ...] = ()
-    min: float | None = None
-    max: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.unit is not None and self.unit not in UNITS:
-            raise ValueError(f"Group '{self.prefix}': unit {self.unit!r} is not in UNITS")
-        if self.labels and self.type != REAL:
-            raise ValueError(f"Group '{self.prefix}': only Real groups have labels")
-
-    def describe(self, i: int) -> str:
-        return self.description.replace("{label}", self.labels[i]) if self.labels else self.description
-
-    @property
-    def names(self) -> list[str]:
-        return [f"{self.prefix}_{label}" for label in self.labels] if self.labels else [self.prefix]
-
-
-def xml_double(v: float) -> str:
-    """An xs:double literal that reads back to exactly ``v`` (17 significant digits via repr)."""
-    v = float(v)
-    if math.isnan(v):
-        return "NaN"
-    if math.isinf(v):
-        return "INF" if v > 0 else "-INF"
-    return repr(v)
-
-
-class SlaveError(Exception):
-    """A rejected FMI call: the message says what was wrong (name, value, expected)."""
-
-
-class Fmi2Slave(pythonfmu.Fmi2Slave):
+class Fmi2Slave(VariableSlave):
     """pythonfmu's Fmi2Slave with declared groups, guarded calls, checked time and full state.
 
     Subclasses declare their groups in ``__init__`` with :meth:`declare`, set ``self.quantum``
@@ -144,223 +66,16 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
     quantum: float = 0.0
     single_quantum: bool = True
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        self.values: dict[str, object] = {}
-        self.groups: dict[str, Group] = {}
-        self._var_group: dict[int, tuple[Group, int]] = {}
-        self._getters: dict[str, dict[int, object]] = {t: {} for t in _TYPES}  # type -> vr -> getter
-        self._vr_of: dict[str, int] = {}
-        self._inputs, self._input_index, self._set_cache = np.zeros(0), {}, {}
-        self._input_vrs: set[int] = set()  # Real array inputs (the fast path of fmi2SetReal)
-        self._input_groups: list[Group] = []
-        # Real outputs (the fast path of fmi2GetReal): array groups are views of one buffer, scalar
-        # groups stay Python floats in ``values``; a plan per requested list of value references
-        self._outputs, self._output_index, self._get_cache = np.zeros(0), {}, {}
-        self._output_groups: list[Group] = []
-        self._output_views: list[tuple[str, np.ndarray]] = []
-        self.phase = INSTANTIATED
         self.t0 = 0.0
         self.n = 0  # quanta stepped since t0
-        self.dirty = False  # a tunable parameter changed since the last step
-        self._preview_due = True
         self.failure: str | None = None
-        meta = Path(self.resources or ".") / "jetcub_bundle.json"
-        if meta.is_file():  # deterministic GUID: the build's hash of the bundled sources and URDF
-            sha = json.loads(meta.read_text())["sha256"]
-            self.guid = uuid.uuid5(uuid.NAMESPACE_URL, f"jetcub:{type(self).__name__}:{sha}")
-
-    def resource(self, name: str) -> Path:
-        """A file bundled in the FMU's resources folder (FileNotFoundError naming it if missing)."""
-        path = Path(self.resources or ".") / name
-        if not path.is_file():
-            raise FileNotFoundError(f"{type(self).__name__}: {path} is missing; expected it in the FMU resources")
-        return path
-
-    # --- declarations ---------------------------------------------------------------------
-    def declare(self, group: Group) -> None:
-        """Register the group's variables (value references in declaration order)."""
-        if group.prefix in self.groups:
-            raise ValueError(f"group '{group.prefix}' declared twice")
-        self.groups[group.prefix] = group
-        if group.labels:
-            start = np.broadcast_to(np.asarray(group.start, dtype=float), (len(group.labels),)).copy()
-            self.values[group.prefix] = start
-        else:
-            self.values[group.prefix] = _PY[group.type](group.start)
-        cls = _TYPES[group.type]
-        initial = group.initial
-        if group.causality == PARAMETER:
-            initial = EXACT
-        elif group.causality == INPUT:
-            initial = None  # FMI 2.0 §2.2.7: no initial attribute on inputs
-        for i, name in enumerate(group.names):
-            var = cls(name, causality=_CAUSALITY[group.causality], variability=_VARIABILITY[group.variability],
-                      initial=_INITIAL[initial], description=group.describe(i),
-                      getter=self._getter(group, i), setter=self._setter(group, i))
-            self.register_variable(var, nested=False)
-            self._var_group[var.value_reference] = (group, i)
-            self._getters[group.type][var.value_reference] = var.getter
-            self._vr_of[name] = var.value_reference
-            if group.labels and group.causality == INPUT:
-                self._input_vrs.add(var.value_reference)
-        if group.causality == INPUT and group.type == REAL:
-            self._input_groups.append(group)
-        if group.causality == OUTPUT and group.type == REAL:
-            self._output_groups.append(group)
-
-    def _getter(self, group: Group, i: int):
-        values, prefix, cast = self.values, group.prefix, _PY[group.type]
-        if group.labels:
-            return lambda: float(values[prefix][i])
-        return lambda: cast(values[prefix])
-
-    def _setter(self, group: Group, i: int):
-        values, prefix, cast = self.values, group.prefix, _PY[group.type]
-        if group.labels:
-            def set_element(v):
-                values[prefix][i] = v
-            return set_element
-        return lambda v: values.__setitem__(prefix, cast(v))
-
-    def vector(self, prefix: str) -> np.ndarray:
-        return self.values[prefix]
-
-    # --- logging --------------------------------------------------------------------------
-    def error(self, message: str) -> None:
-        """Log ``message`` with status fmi2Error (the status shim then returns fmi2Error).
-        '%' is doubled: FMI 2.0 §2.1.5 logger messages are printf formats."""
-        self.log(message.replace("%", "%%"), Fmi2Status.error, "logStatusError")
-
-    def _guard(self, what: str, exc: BaseException) -> None:
-        if isinstance(exc, (SlaveError, ValueError)):
-            self.error(f"{what}: {exc}")
-        else:  # a bug: say where
-            tb = traceback.extract_tb(exc.__traceback__)[-1]
-            self.error(f"{what}: internal error {type(exc).__name__}: {exc} ({tb.filename}:{tb.lineno})")
-
-    # --- fmi2Get*/fmi2Set* (FMI 2.0 §2.1.7) ------------------------------------------------
-    def _get(self, vrs, kind: str):
-        try:
-            if self.phase == INITIALIZATION and self._preview_due:
-                self._preview_due = False
-                self.preview()
-            if kind == REAL and self._output_index:  # fast path: Real outputs (packed)
-                key = tuple(vrs)
-                plan = self._get_cache.get(key)
-                if plan is None:
-                    plan = self._get_cache[key] = self._get_plan(vrs)
-                if plan:
-                    index, scalars = plan
-                    out = self._outputs.take(index).tolist()
-                    values = self.values
-                    for i, prefix in scalars:
-                        out[i] = float(values[prefix])
-                    return out
-            try:  # every reference is a variable of this type
-                return [g() for g in map(self._getters[kind].__getitem__, vrs)]
-            except KeyError:
-                pass  # an unknown reference or another type: the checked path below reports it
-            out = []
-            for vr in vrs:
-                var = self.vars.get(vr)
-                if var is None or not isinstance(var, _TYPES[kind]):
-                    raise SlaveError(f"valueReference {vr} is not a {kind} variable of this FMU")
-                out.append(var.getter())
-            return out
-        except Exception as exc:  # noqa: BLE001 - never let an exception reach pythonfmu
-            self._guard(f"fmi2Get{kind}", exc)
-            return [_PY[kind]() for _ in vrs]
-
-    def _get_plan(self, vrs):
-        """(buffer positions, [(list position, prefix) of scalar outputs]) for a list of Real output
-        value references, or False if one of them is not a Real output."""
-        index, scalars = [], []
-        for i, vr in enumerate(vrs):
-            pos = self._output_index.get(vr)
-            if pos is None:
-                group_i = self._var_group.get(vr)
-                if group_i is None or group_i[0].causality != OUTPUT or group_i[0].type != REAL:
-                    return False
-                scalars.append((i, group_i[0].prefix))
-                pos = 0
-            index.append(pos)
-        return np.array(index, dtype=np.intp), tuple(scalars)
-
-    def output_positions(self, prefixes) -> np.ndarray:
-        """Positions in the output buffer of the Real array output groups ``prefixes``, concatenated
-        in that order: ``write_outputs(positions, values)`` sets them all at once (after
-        fmi2ExitInitializationMode; each group stays the array ``values[prefix]``)."""
-        return np.array([self._output_index[self._vr_of[name]] for p in prefixes for name in self.groups[p].names],
-                        dtype=np.intp)
-
-    def write_outputs(self, positions: np.ndarray, values: np.ndarray) -> None:
-        self._outputs[positions] = values
-
-    def _set(self, vrs, values, kind: str) -> None:
-        if kind == REAL and self.phase == STEPPING:  # fast path: Real inputs (checked in fmi2DoStep)
-            key = tuple(vrs)
-            index = self._set_cache.get(key)
-            if index is None and all(vr in self._input_vrs for vr in vrs):
-                index = self._set_cache[key] = np.array([self._input_index[vr] for vr in vrs], dtype=np.intp)
-            if index is not None:
-                self._inputs[index] = values
-                return
-        for vr, value in zip(vrs, values):
-            try:
-                var = self.vars.get(vr)
-                if var is None or not isinstance(var, _TYPES[kind]):
-                    raise SlaveError(f"valueReference {vr} is not a {kind} variable of this FMU")
-                group, _ = self._var_group[vr]
-                self._check_settable(var.name, group, value)
-                var.setter(value)
-                if group.causality == PARAMETER:
-                    self._preview_due = True
-                    if self.phase == STEPPING:
-                        self.dirty = True
-            except Exception as exc:  # noqa: BLE001
-                self._guard(f"fmi2Set{kind}", exc)
-
-    def _check_settable(self, name: str, group: Group, value) -> None:
-        if group.causality == OUTPUT:
-            raise SlaveError(f"'{name}' is an output; it cannot be set (FMI 2.0 §2.2.7)")
-        if self.phase in (TERMINATED,):
-            raise SlaveError(f"'{name}' cannot be set after fmi2Terminate")
-        if group.causality == PARAMETER and group.variability == FIXED and self.phase == STEPPING:
-            raise SlaveError(f"parameter '{name}' is fixed: it can be set only before fmi2ExitInitializationMode "
-                             f"(FMI 2.0 §2.2.7, variability=\"fixed\")")
-        if group.type == REAL and group.causality == PARAMETER and not math.isfinite(value):
-            raise SlaveError(f"parameter '{name}' = {value!r}; expected a finite number"
-                             + (f" [{group.unit}]" if group.unit else ""))
-        if group.choices is not None and value not in group.choices:
-            raise SlaveError(f"parameter '{name}' = {value!r}; expected one of {', '.join(group.choices)}")
-
-    def get_real(self, vrs):
-        return self._get(vrs, REAL)
-
-    def get_integer(self, vrs):
-        return self._get(vrs, INTEGER)
-
-    def get_boolean(self, vrs):
-        return self._get(vrs, BOOLEAN)
-
-    def get_string(self, vrs):
-        return self._get(vrs, STRING)
-
-    def set_real(self, vrs, values):
-        self._set(vrs, values, REAL)
-
-    def set_integer(self, vrs, values):
-        self._set(vrs, values, INTEGER)
-
-    def set_boolean(self, vrs, values):
-        self._set(vrs, values, BOOLEAN)
-
-    def set_string(self, vrs, values):
-        self._set(vrs, values, STRING)
 
     # --- the state machine (FMI 2.0 §4.2.4) ------------------------------------------------
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+    def setup_experiment(self, start_time: float, stop_time: float | None = None,
+                         tolerance: float | None = None) -> None:
+        """fmi2SetupExperiment: the start time (the stop time and tolerance are not used)."""
         try:
             if not math.isfinite(start_time):
                 raise SlaveError(f"startTime = {start_time!r}; expected a finite time [s]")
@@ -368,11 +83,13 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
         except Exception as exc:  # noqa: BLE001
             self._guard("fmi2SetupExperiment", exc)
 
-    def enter_initialization_mode(self):
+    def enter_initialization_mode(self) -> None:
+        """fmi2EnterInitializationMode."""
         self.phase = INITIALIZATION
         self._preview_due = True
 
-    def exit_initialization_mode(self):
+    def exit_initialization_mode(self) -> None:
+        """fmi2ExitInitializationMode: pack the buffers and ``initialize``; ``failed`` if it raised."""
         try:
             self._pack_inputs()
             self._pack_outputs()
@@ -384,10 +101,11 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
             self.phase, self.failure = FAILED, str(exc)
             self._guard("fmi2ExitInitializationMode", exc)
 
-    def terminate(self):
+    def terminate(self) -> None:
+        """fmi2Terminate."""
         self.phase = TERMINATED
 
-    def do_step(self, current_time, step_size):
+    def do_step(self, current_time: float, step_size: float) -> bool:
         """FMI 2.0 §4.2.2 fmi2DoStep: check the call, then ``step``; False (logged) = rejected."""
         try:
             n_quanta = self._check_step(current_time, step_size)
@@ -420,89 +138,46 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
                              f"(start time {self.t0!r} s + {self.n} steps of {q!r} s, tolerance {TIME_TOL} s)")
         return m
 
-    def _pack_inputs(self) -> None:
-        """All Real array inputs in one buffer (values[prefix] become views of it): one finiteness
-        test per step and one fancy assignment per fmi2SetReal."""
-        sizes = [len(g.labels) for g in self._input_groups]
-        buf = np.concatenate([self.values[g.prefix] for g in self._input_groups]) if sizes else np.zeros(0)
-        offset, self._input_index = 0, {}
-        for g, n in zip(self._input_groups, sizes):
-            self.values[g.prefix] = buf[offset:offset + n]
-            for i, name in enumerate(g.names):
-                self._input_index[self._vr_of[name]] = offset + i
-            offset += n
-        self._inputs, self._set_cache = buf, {}
-
-    def _pack_outputs(self) -> None:
-        """All Real array outputs in one buffer (values[prefix] become views of it): fmi2GetReal
-        answers with one gather; scalar Real outputs are read from ``values``."""
-        groups = [g for g in self._output_groups if g.labels]
-        buf = np.concatenate([self.values[g.prefix] for g in groups]) if groups else np.zeros(0)
-        offset, self._output_index, self._output_views = 0, {}, []
-        for g in groups:
-            n = len(g.labels)
-            self.values[g.prefix] = view = buf[offset:offset + n]
-            self._output_views.append((g.prefix, view))
-            for i, name in enumerate(g.names):
-                self._output_index[self._vr_of[name]] = offset + i
-            offset += n
-        self._outputs, self._get_cache = buf, {}
-
-    def _keep_outputs_packed(self) -> None:
-        """A hook that replaced an output array (instead of writing into it) gets it copied into
-        the buffer, and the view back."""
-        values = self.values
-        for prefix, view in self._output_views:
-            if values[prefix] is not view:
-                view[:] = values[prefix]
-                values[prefix] = view
-
-    def check_inputs(self) -> None:
-        """Every Real input finite; the message names the input, its value and unit."""
-        if np.isfinite(self._inputs).all():
-            return
-        for g in self._input_groups:
-            bad = np.flatnonzero(~np.isfinite(self.values[g.prefix]))
-            if bad.size:
-                i, unit = int(bad[0]), f" [{g.unit}]" if g.unit else ""
-                raise SlaveError(f"input '{g.names[i]}' = {float(self.values[g.prefix][i])!r}; expected a finite "
-                                 f"number{unit}")
 
     # --- hooks ------------------------------------------------------------------------------
     def initialize(self) -> None:
+        """Build the model from the parameters and compute the initial outputs (raise to reject)."""
         raise NotImplementedError
 
-    def preview(self) -> None:
-        """Outputs during initialization mode (default: nothing to compute)."""
 
     def apply_tunables(self) -> None:
+        """Take the tunable parameters changed since the last step into account."""
         raise NotImplementedError
 
     def step(self, n_quanta: int) -> None:
+        """One communication step of ``n_quanta`` quanta: commit all results or raise, changing nothing."""
         raise NotImplementedError
 
-    def save_state(self) -> dict:
+    def save_state(self) -> dict[str, Any]:
+        """The slave's internal state (JSON-able)."""
         raise NotImplementedError
 
-    def load_state(self, state: dict) -> None:
+    def load_state(self, state: dict[str, Any]) -> None:
+        """Restore the internal state ``save_state`` returned."""
         raise NotImplementedError
+
 
     # --- FMU state (FMI 2.0 §2.1.8) ---------------------------------------------------------
-    def _get_fmu_state(self):
+    def _get_fmu_state(self) -> dict[str, Any]:
         try:
-            values = {}
+            values: dict[str, Any] = {}
             for prefix, v in self.values.items():
                 values[prefix] = [float(x) for x in v] if isinstance(v, np.ndarray) else v
-            return {"format": "jetcub-fmu-state-1", "model": type(self).__name__, "phase": self.phase,
+            return {"format": STATE_FORMAT, "model": type(self).__name__, "phase": self.phase,
                     "t0": self.t0, "n": self.n, "dirty": self.dirty, "failure": self.failure,
                     "values": values, "slave": self.save_state() if self.phase == STEPPING else None}
         except Exception as exc:  # noqa: BLE001
             self._guard("fmi2GetFMUstate", exc)
             return {"format": "invalid", "reason": str(exc)}
 
-    def _set_fmu_state(self, state):
+    def _set_fmu_state(self, state: Any) -> None:
         try:
-            if not isinstance(state, dict) or state.get("format") != "jetcub-fmu-state-1":
+            if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
                 reason = state.get("reason", "") if isinstance(state, dict) else ""
                 raise SlaveError(f"not a jetcub FMU state {reason}".rstrip())
             if state.get("model") != type(self).__name__:
@@ -524,7 +199,7 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
                 if g.labels:
                     self.values[prefix][:] = v  # in place: input groups are views of one buffer
                 else:
-                    self.values[prefix] = _PY[g.type](v)
+                    self.values[prefix] = PYTHON_TYPES[g.type](v)
             self.phase, self.t0, self.n = state["phase"], float(state["t0"]), int(state["n"])
             self.dirty, self.failure = bool(state["dirty"]), state["failure"]
             if self.phase == STEPPING:
@@ -534,53 +209,55 @@ class Fmi2Slave(pythonfmu.Fmi2Slave):
             self._guard("fmi2SetFMUstate", exc)
 
     @staticmethod
-    def _fmu_state_to_bytes(state) -> bytes:
+    def _fmu_state_to_bytes(state: Any) -> bytes:
         return json.dumps(state, allow_nan=True).encode("utf-8")
 
     @staticmethod
-    def _fmu_state_from_bytes(state: bytes):
+    def _fmu_state_from_bytes(state: bytes) -> Any:
         try:
             return json.loads(state.decode("utf-8"))
         except Exception as exc:  # noqa: BLE001 - reported by _set_fmu_state
             return {"format": "invalid", "reason": f"(fmi2DeSerializeFMUstate: {type(exc).__name__}: {exc})"}
 
-    # --- the model description --------------------------------------------------------------
-    def to_xml(self, model_options=None):
-        """pythonfmu's modelDescription plus units, exact start values and a full ModelStructure."""
-        root = super().to_xml(model_options or {})
-        index = {v.name: i + 1 for i, v in enumerate(self.vars.values())}  # FMI 2.0 §2.2.8: 1-based
-        used = set()
-        for var, el in zip(self.vars.values(), root.find("ModelVariables")):
-            group, i = self._var_group[var.value_reference]
-            type_el = el[0]
-            if group.type == REAL:
-                if "start" in type_el.attrib:
-                    type_el.set("start", xml_double(var.getter()))
-                if group.unit is not None:
-                    type_el.set("unit", group.unit)
-                    used.add(group.unit)
-                if group.min is not None:
-                    type_el.set("min", xml_double(group.min))
-                if group.max is not None:
-                    type_el.set("max", xml_double(group.max))
-        if used:
-            units = Element("UnitDefinitions")
-            for name in sorted(used):
-                SubElement(SubElement(units, "Unit", name=name), "BaseUnit",
-                           {k: str(e) for k, e in UNITS[name].items()})
-            root.insert(list(root).index(root.find("CoSimulation")) + 1, units)
-        root.remove(root.find("ModelStructure"))
-        structure = SubElement(root, "ModelStructure")
-        outputs = [v for v in self.vars.values() if self._var_group[v.value_reference][0].causality == OUTPUT]
-        if outputs:
-            node = SubElement(structure, "Outputs")
-            for v in outputs:  # no direct feedthrough: outputs change only in fmi2DoStep
-                SubElement(node, "Unknown", index=str(index[v.name]), dependencies="")
-        calculated = [v for v in outputs if self._var_group[v.value_reference][0].initial == CALCULATED]
-        if calculated:
-            node = SubElement(structure, "InitialUnknowns")
-            for v in calculated:
-                deps = sorted(index[name] for p in self._var_group[v.value_reference][0].depends
-                              for name in self.groups[p].names)
-                SubElement(node, "Unknown", index=str(index[v.name]), dependencies=" ".join(map(str, deps)))
-        return root
+
+# --- a slave's internal state: dataclasses of arrays / None / numbers as JSON ---------------------
+def encode_dataclass(obj: Any) -> dict[str, Any]:
+    """A dataclass of arrays / None / numbers as JSON-able data (exact floats)."""
+    out: dict[str, Any] = {}
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        if isinstance(v, np.ndarray):
+            out[f.name] = {"array": [float(x) for x in v.ravel()], "shape": list(v.shape)}
+        elif isinstance(v, (bool, np.bool_)):
+            out[f.name] = bool(v)
+        elif isinstance(v, (int, np.integer)):
+            out[f.name] = int(v)
+        elif isinstance(v, (float, np.floating)):
+            out[f.name] = float(v)
+        elif v is None:
+            out[f.name] = None
+        else:
+            raise SlaveError(f"cannot serialize field '{f.name}' of type {type(v).__name__}")
+    return out
+
+
+def encode_value(v: Any) -> Any:
+    """An array (as {"array": floats, "shape": ...}), a numpy scalar or a JSON value as JSON-able data."""
+    if isinstance(v, np.ndarray):
+        return {"array": [float(x) for x in v.ravel()], "shape": list(v.shape)}
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    return v
+
+
+def decode_value(v: Any) -> Any:
+    """Inverse of :func:`encode_value` (numpy scalars come back as Python numbers)."""
+    return np.array(v["array"], dtype=float).reshape(v["shape"]) if isinstance(v, dict) else v
+
+
+def decode_dataclass(cls: type[T], data: dict[str, Any]) -> T:
+    """Inverse of :func:`encode_dataclass`."""
+    names = {f.name for f in fields(cls)}  # type: ignore[arg-type]  # cls is a dataclass
+    if set(data) != names:
+        raise SlaveError(f"state fields {sorted(data)}; expected {sorted(names)}")
+    return cls(**{k: decode_value(v) for k, v in data.items()})

@@ -41,12 +41,13 @@ from __future__ import annotations
 import importlib
 import json
 import math
+from collections.abc import Iterable, Sequence
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
 
-
-def _project(module: str):
+def _project(module: str) -> ModuleType:
     """A jetcub module: the copy bundled in this FMU's resources when running as an FMU (the
     build writes jetcub_bundle.json next to the script), else the project's own. (The same lines
     stand in controller_fmu.py: the bundle must be found before any project module can be imported.)"""
@@ -55,15 +56,30 @@ def _project(module: str):
     return importlib.import_module(prefix + module)
 
 
-_layer = _project("fmus.fmi_layer")
-_dart = _project("plant.dart_plant")
+# the floating-point environment every jetcub process pins (controller.numerics: the same numbers
+# on every x86-64 machine), set here before numpy is first imported in a host that embeds Python
+_project("controller.numerics").pin()
 
-Group, Fmi2Slave, SlaveError = _layer.Group, _layer.Fmi2Slave, _layer.SlaveError
+import numpy as np  # noqa: E402
+
+if TYPE_CHECKING:  # mypy reads the project's modules (an FMU imports its bundled copies of the same sources)
+    from fmus import fmi_declarations as _decl
+    from fmus import fmi_layer as _layer
+    from plant import dart_plant as _dart
+else:
+    _layer = _project("fmus.fmi_layer")
+    _decl = _project("fmus.fmi_declarations")
+    _dart = _project("plant.dart_plant")
+
+Group = _decl.Group
+Fmi2Slave = _layer.Fmi2Slave
+SlaveError = _decl.SlaveError
 from pythonfmu import DefaultExperiment  # noqa: E402
 
-REAL, INTEGER, STRING = _layer.REAL, _layer.INTEGER, _layer.STRING
-P, IN, OUT = _layer.PARAMETER, _layer.INPUT, _layer.OUTPUT
-FIXED, CONTINUOUS, DISCRETE, CALCULATED = _layer.FIXED, _layer.CONTINUOUS, _layer.DISCRETE, _layer.CALCULATED
+REAL, INTEGER, STRING = _decl.REAL, _decl.INTEGER, _decl.STRING
+P, IN, OUT = _decl.PARAMETER, _decl.INPUT, _decl.OUTPUT
+FIXED, CONTINUOUS, DISCRETE, CALCULATED = _decl.FIXED, _decl.CONTINUOUS, _decl.DISCRETE, _decl.CALCULATED
+EXACT = _decl.EXACT
 
 XYZ = ("x", "y", "z")
 QUAT = ("x", "y", "z", "w")
@@ -96,19 +112,20 @@ IMPERFECTIONS = {
 }
 
 
-def plant_groups(joint_names, jet_names, home) -> list:
+def plant_groups(joint_names: Iterable[str], jet_names: Iterable[str], home: np.ndarray) -> list[Group]:
     """Every variable of the plant FMU (value references in this order)."""
     d = _dart.PlantConfig()
     J, K = tuple(joint_names), tuple(jet_names)
     depends = ("dt", "joint_mode", "K_P_s", "K_I_s") + tuple(IMPERFECTIONS) + START
 
-    def p(prefix, labels, t, desc, unit=None, start=0.0, **kw):
+    def p(prefix: str, labels: tuple[str, ...], t: str, desc: str, unit: str | None = None, start: object = 0.0,
+          **kw: Any) -> Group:
         return Group(prefix, labels, t, P, FIXED, desc, unit, start, **kw)
 
-    def o(prefix, labels, desc, unit):
+    def o(prefix: str, labels: tuple[str, ...], desc: str, unit: str) -> Group:
         return Group(prefix, labels, REAL, OUT, CONTINUOUS, desc, unit, initial=CALCULATED, depends=depends)
 
-    groups: list = [
+    groups: list[Group] = [
         p("dt", (), REAL, "physics step of DART [s]; every communication step is a multiple of it", "s",
           start=d.dt, min=1e-5, max=0.01),
         p("joint_mode", (), STRING, "joint actuation: 'ideal' (VELOCITY actuators, Assumption 1) or 'torque' "
@@ -153,28 +170,29 @@ def plant_groups(joint_names, jet_names, home) -> list:
     groups += [o(f"jet_l_{k}", XYZ, f"unit thrust direction of jet {k}, {{label}} component [1], inertial frame I",
                  "1") for k in K]
     groups.append(Group("rate_saturations", (), INTEGER, OUT, DISCRETE, "physics steps so far in which some "
-                        "|u1| exceeded its jet's rate limit (clipped)", start=0, initial=_layer.EXACT))
+                        "|u1| exceeded its jet's rate limit (clipped)", start=0, initial=EXACT))
     groups.append(Group("thrust_clip_max", K, REAL, OUT, DISCRETE, "largest |clipped - unclipped| so far of jet "
                         "{label}'s thrust update T <- clip(T + rate dt, T_min, T_max) [N]", "N", start=0.0,
-                        initial=_layer.EXACT))
+                        initial=EXACT))
     groups.append(Group("joint_clip_max", J, REAL, OUT, DISCRETE, "largest change so far of joint {label}'s "
                         "commanded velocity by its position-limit clip [rad/s]", "rad/s", start=0.0,
-                        initial=_layer.EXACT))
+                        initial=EXACT))
     groups += [Group(f"thrust_clip_count_{k}", (), INTEGER, OUT, DISCRETE, "physics steps so far in which the clip "
-                     f"to [T_min, T_max] changed jet {k}'s thrust", start=0, initial=_layer.EXACT) for k in K]
+                     f"to [T_min, T_max] changed jet {k}'s thrust", start=0, initial=EXACT) for k in K]
     groups += [Group(f"joint_clip_count_{j}", (), INTEGER, OUT, DISCRETE, "physics steps so far in which the "
-                     f"position limit of joint {j} changed its commanded velocity", start=0, initial=_layer.EXACT)
+                     f"position limit of joint {j} changed its commanded velocity", start=0, initial=EXACT)
                for j in J]
     groups += [Group(f"thrust_rate_limit_count_{k}", (), INTEGER, OUT, DISCRETE, "physics steps so far in which "
-                     f"the thrust_rate_limit changed jet {k}'s actual thrust", start=0, initial=_layer.EXACT)
+                     f"the thrust_rate_limit changed jet {k}'s actual thrust", start=0, initial=EXACT)
                for k in K]
     groups += [Group(f"thrust_bound_clip_count_{k}", (), INTEGER, OUT, DISCRETE, "physics steps so far in which "
                      f"jet {k}'s actual thrust was clipped to its bounds (reduced after a jet fault)", start=0,
-                     initial=_layer.EXACT) for k in K]
+                     initial=EXACT) for k in K]
     return groups
 
 
-def start_values(start: dict, config, joint_names, jet_names) -> dict[str, float | str]:
+def start_values(start: dict[str, Any], config: _dart.PlantConfig, joint_names: Sequence[str],
+                 jet_names: Sequence[str]) -> dict[str, float | str]:
     """FMU parameter values {variable name: value} for a start state (JetPlant.reset keywords:
     I_p_B, I_R_B, s, I_v_B, I_omega_B, ds, T; missing ones are zero, s = home is required)
     and a PlantConfig. The imperfection parameters are included where they differ from their
@@ -215,7 +233,7 @@ class JetcubPlant(Fmi2Slave):
                    "outputs the state")
     single_quantum = False
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.urdf = self.resource(URDF_NAME)
         self.plant = _dart.JetPlant(self.urdf)  # default config: names, limits; rebuilt at initialization
@@ -227,12 +245,12 @@ class JetcubPlant(Fmi2Slave):
         self._write_outputs()
 
     # --- helpers ------------------------------------------------------------------------------
-    def _config(self):
+    def _config(self) -> _dart.PlantConfig:
         v = self.values
         return _dart.PlantConfig(dt=v["dt"], joint_mode=v["joint_mode"], K_P_s=v["K_P_s"], K_I_s=v["K_I_s"],
                                  **{name: v[name] for name in IMPERFECTIONS})
 
-    def _start(self, plant) -> None:
+    def _start(self, plant: _dart.JetPlant) -> None:
         x = self.values
         plant.reset(I_p_B=x["I_p_B0"], I_R_B=x["I_R_B0"].reshape(3, 3), s=x["s0"], I_v_B=x["I_v_B0"],
                     I_omega_B=x["I_omega_B0"], ds=x["ds0"], T=x["T0"])
@@ -260,7 +278,7 @@ class JetcubPlant(Fmi2Slave):
             x[f"thrust_rate_limit_count_{name}"], x[f"thrust_bound_clip_count_{name}"] = rl, bc
 
     # JetPlant has no state API: these read/write exactly what JetPlant.advance depends on.
-    def _snapshot(self) -> dict:
+    def _snapshot(self) -> dict[str, Any]:
         pl = self.plant
         return {"positions": [float(v) for v in pl.skel.getPositions()],
                 "velocities": [float(v) for v in pl.skel.getVelocities()], "T": [float(v) for v in pl.T],
@@ -269,7 +287,7 @@ class JetcubPlant(Fmi2Slave):
                 "clips": {name: getattr(pl, name).tolist() for name in CLIP_COUNTERS},
                 "imperfections": pl.imperfection_state()}
 
-    def _restore(self, snap: dict) -> None:
+    def _restore(self, snap: dict[str, Any]) -> None:
         pl = self.plant
         pl.skel.setPositions(np.array(snap["positions"]))
         pl.skel.setVelocities(np.array(snap["velocities"]))
@@ -284,6 +302,7 @@ class JetcubPlant(Fmi2Slave):
 
     # --- FMI hooks ----------------------------------------------------------------------------
     def preview(self) -> None:
+        """The outputs of the start state set by the parameters."""
         try:
             self._start(self.plant)
             self._write_outputs()
@@ -291,6 +310,7 @@ class JetcubPlant(Fmi2Slave):
             pass  # an invalid start state is reported by fmi2ExitInitializationMode
 
     def initialize(self) -> None:
+        """The plant of the parameters' PlantConfig (rebuilt if it changed), reset to the start state."""
         config = self._config()
         plant = _dart.JetPlant(self.urdf, config) if config != self.plant.config else self.plant
         self._start(plant)
@@ -301,6 +321,7 @@ class JetcubPlant(Fmi2Slave):
         """No tunable parameters."""
 
     def step(self, n_quanta: int) -> None:
+        """``n_quanta`` physics steps with the inputs held; undone if the plant fails."""
         x = self.values
         before = self._snapshot()
         try:
@@ -313,10 +334,12 @@ class JetcubPlant(Fmi2Slave):
             raise
         self._write_outputs()
 
-    def save_state(self) -> dict:
+    def save_state(self) -> dict[str, Any]:
+        """Everything JetPlant.advance reads or counts (see the module docstring)."""
         return self._snapshot()
 
-    def load_state(self, state: dict) -> None:
+    def load_state(self, state: dict[str, Any]) -> None:
+        """The saved plant state (the plant rebuilt first if the parameters' PlantConfig differs)."""
         config = self._config()
         if config != self.plant.config:
             self.plant = _dart.JetPlant(self.urdf, config)

@@ -144,7 +144,8 @@ class Interface:
     period when ``command_delay = 1`` (default zeros of the first command's shapes).
     """
 
-    def __init__(self, config: InterfaceConfig | None = None, initial_command=None):
+    def __init__(self, config: InterfaceConfig | None = None,
+                 initial_command: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.config = config or InterfaceConfig()
         self._initial_command = initial_command
         self.reset()
@@ -153,10 +154,10 @@ class Interface:
         """Back to the start: no reading yet, no command held, generator re-seeded."""
         cfg = self.config
         self.rng = np.random.default_rng(cfg.seed)
-        self._readings: deque = deque(maxlen=cfg.measurement_delay + 1)  # PlantState readings
-        self._frozen = None  # the PlantState reading held by a frozen sensor
-        self._last = None  # the latest PlantState reading taken before the freeze
-        self._held = None  # the command waiting for its period (command_delay = 1)
+        self._readings: deque[PlantState] = deque(maxlen=cfg.measurement_delay + 1)
+        self._frozen: PlantState | None = None  # the reading held by a frozen sensor
+        self._last: PlantState | None = None  # the latest reading taken before the freeze
+        self._held: tuple[np.ndarray, np.ndarray] | None = None  # the command waiting for its period (delay 1)
         self.calls = 0
         self._sigma_att = math.radians(cfg.attitude_noise_deg)
         self._perfect, self._noisy = cfg.perfect, cfg.noisy

@@ -103,7 +103,7 @@ class ReportBundle:
         self.traces[label] = tr
         return tr
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self._checked: set[int] = set()
 
 
@@ -247,9 +247,12 @@ def _plain(v: Any) -> Any:
 def bundle_to_dict(bundle: ReportBundle, verdicts_path: str = "verdicts.json") -> dict:
     """The JSON form of ``bundle`` (traces must be paths; see :func:`write_results`)."""
     out: dict[str, Any] = {"schema": SCHEMA_ID, "verdicts": verdicts_path}
-    if any(isinstance(t, Trace) for t in bundle.traces.values()):
-        raise ValueError("bundle.traces holds in-memory Traces: use write_results() to save them first")
-    out["traces"] = {k: Path(p).as_posix() for k, p in bundle.traces.items()}
+    traces: dict[str, str] = {}
+    for k, p in bundle.traces.items():
+        if isinstance(p, Trace):
+            raise ValueError("bundle.traces holds in-memory Traces: use write_results() to save them first")
+        traces[k] = Path(p).as_posix()
+    out["traces"] = traces
     out["mcap"] = dict(bundle.mcap)
     if bundle.fig2 is not None:
         out["fig2"] = {"note": bundle.fig2.note, "runs": {
@@ -263,8 +266,9 @@ def bundle_to_dict(bundle: ReportBundle, verdicts_path: str = "verdicts.json") -
             sd["task_based"] = {"c0": g.c0, "c1": g.c1, "stable": g.stable, "margin": g.margin,
                                 "margin_label": g.margin_label}
         if s.momentum_based is not None:
-            g = s.momentum_based
-            sd["momentum_based"] = {"c2": g.c2, "stable": g.stable, "margin": g.margin, "margin_label": g.margin_label}
+            g1 = s.momentum_based
+            sd["momentum_based"] = {"c2": g1.c2, "stable": g1.stable, "margin": g1.margin,
+                                    "margin_label": g1.margin_label}
         out["stable_range"] = sd
     if bundle.exploration is not None:
         e = bundle.exploration

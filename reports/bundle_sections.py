@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from .paper import STABLE_RANGES
-from .validation import _all_set, _Checker, _json_able
+from .validation import _Checker, _json_able
 
 
 @dataclass(frozen=True)
@@ -167,7 +167,7 @@ def _parse_fig2(d: Any, c: _Checker, path: str) -> Fig2Data | None:
             if t is not None and e is not None and e.shape != t.shape:
                 c.bad(f"{rp}.rot_error_norm", e, f"{t.size} values (one per sample of t)")
                 e = None
-            if _all_set(label, t, f, e):
+            if label is not None and t is not None and f is not None and e is not None:
                 parsed.append(Fig2Run(label, t, f, e, gains))
         if len(parsed) == len(runs):
             t0 = parsed[0].t
@@ -224,6 +224,7 @@ def _parse_stable_range(d: Any, c: _Checker, path: str) -> StableRange | None:
                     if a is not None and a.shape != shape:
                         c.bad(f"{tp}.{name}", a, f"shape {shape} (len(c0) rows x len(c1) columns)")
             if len(c.problems) == n0:
+                assert c0 is not None and c1 is not None and st is not None  # no problem: every field was read
                 tb = StableGrid2D(c0, c1, st, mg, label or "")
     if d.get("momentum_based") is not None:
         mp = f"{path}.momentum_based"
@@ -239,6 +240,7 @@ def _parse_stable_range(d: Any, c: _Checker, path: str) -> StableRange | None:
                     if a is not None and a.shape != c2.shape:
                         c.bad(f"{mp}.{name}", a, f"{c2.size} values (one per c2)")
             if len(c.problems) == n0:
+                assert c2 is not None and st is not None  # no problem: every field was read
                 mb = StableGrid1D(c2, st, mg, label or "")
     if "task_based" not in d and "momentum_based" not in d:
         c.problems.append(f"{path}: expected task_based and/or momentum_based, got neither")
@@ -278,10 +280,12 @@ def _parse_exploration(d: Any, c: _Checker, path: str) -> Exploration | None:
                 inputs = None
             repro = c.string(c.key(w, "reproduce", wp), f"{wp}.reproduce", nonempty=True)
             tr = c.string(w.get("trace"), f"{wp}.trace", allow_none=True)
-            if _all_set(prop, target, value, inputs, repro):
+            if prop is not None and target is not None and value is not None and inputs is not None \
+                    and repro is not None:
                 cases.append(WorstCase(prop, target, value, dict(inputs), repro, tr))
     if len(c.problems) != n0:
         return None
+    assert n is not None  # no problem: examples_run was read
     return Exploration(n, tuple(cases), profile or "", seed, command or "", obs or "")
 
 
@@ -303,7 +307,7 @@ def _parse_fmus(d: Any, c: _Checker, path: str) -> tuple[FmuCheck, ...] | None:
         if pr is not None and (not isinstance(pr, (list, tuple)) or not all(isinstance(x, str) for x in pr)):
             c.bad(f"{fp}.problems", pr, "a list of strings (empty when the FMU is valid)")
             pr = None
-        if _all_set(p, pr):
+        if p is not None and pr is not None:
             out.append(FmuCheck(str(name), p, sha, tuple(pr)))
     if len(c.problems) != n0:
         return None

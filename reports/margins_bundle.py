@@ -151,7 +151,93 @@ def _chain(c: _Checker, d: Any, path: str, hi: float | None) -> MarginChain | No
         c.bad(f"{path}.samples", max(xs), f"magnitudes within the bracket [0, {hi!r}]")
     if len(c.problems) != n0:
         return None
+    assert ctrl is not None and task is not None and need is not None and missed is not None  # no problem: all read
     return MarginChain(ctrl, task, status, margin, first, failing or "", replay or "", need, missed, tuple(samples))
+
+
+def _axis(c: _Checker, a: Any, ap: str, ctrls: tuple[str, ...] | None,
+          tasks: tuple[str, ...] | None) -> MarginAxis | None:
+    """One entry of ``axes`` (its chains checked against the section's controllers and tasks)."""
+    a = c.obj(a, ap)
+    if a is None:
+        return None
+    m0 = len(c.problems)
+    c.unknown_keys(a, {"name", "rid", "title", "symbol", "unit", "hi", "tol", "values", "chains"}, ap)
+    name = c.string(c.key(a, "name", ap), f"{ap}.name", nonempty=True)
+    rid = c.string(c.key(a, "rid", ap), f"{ap}.rid", nonempty=True)
+    title = c.string(a.get("title", ""), f"{ap}.title")
+    symbol = c.string(a.get("symbol", ""), f"{ap}.symbol")
+    unit = c.string(a.get("unit", ""), f"{ap}.unit")
+    hi = c.number(c.key(a, "hi", ap), f"{ap}.hi", minimum=0.0)
+    tol = c.number(a.get("tol"), f"{ap}.tol", allow_none=True, minimum=0.0)
+    values = None
+    if a.get("values") is not None:
+        v = c.array(a["values"], f"{ap}.values", 1)
+        values = tuple(float(x) for x in v) if v is not None else None
+    if tol is None and values is None:
+        c.bad(f"{ap}.tol", None, "a tolerance, or the values of an integer axis")
+    chains = []
+    craw = a.get("chains", [])
+    if not isinstance(craw, (list, tuple)):
+        c.bad(f"{ap}.chains", craw, "a list of chain objects")
+        craw = []
+    for j, ch in enumerate(craw):
+        parsed = _chain(c, ch, f"{ap}.chains[{j}]", hi)
+        if parsed is not None:
+            if ctrls is not None and parsed.controller not in ctrls:
+                c.bad(f"{ap}.chains[{j}].controller", parsed.controller, f"one of the controllers {list(ctrls)}")
+            if tasks is not None and parsed.task not in tasks:
+                c.bad(f"{ap}.chains[{j}].task", parsed.task, f"one of the tasks {list(tasks)}")
+            chains.append(parsed)
+    if len(c.problems) != m0:
+        return None
+    assert name is not None and rid is not None and hi is not None  # no problem: every field was read
+    return MarginAxis(name, rid, title or "", symbol or "", unit or "", hi, tol, values, tuple(chains))
+
+
+def _check_combined(c: _Checker, combined: Any, cp: str) -> None:
+    """Check the ``combined`` section (kept as the dict it is)."""
+    cm = c.obj(combined, cp)
+    if cm is None:
+        return
+    c.unknown_keys(cm, {"n", "axes_per_combo", "passed", "rows"}, cp)
+    c.integer(c.key(cm, "n", cp), f"{cp}.n", minimum=0)
+    c.integer(c.key(cm, "axes_per_combo", cp), f"{cp}.axes_per_combo", minimum=1)
+    passed = c.obj(c.key(cm, "passed", cp), f"{cp}.passed") or {}
+    for k, v in passed.items():
+        c.integer(v, f"{cp}.passed[{k!r}]", minimum=0)
+    rows = cm.get("rows", [])
+    if not isinstance(rows, (list, tuple)):
+        c.bad(f"{cp}.rows", rows, "a list of combination rows")
+        return
+    for i, r in enumerate(rows):
+        rp = f"{cp}.rows[{i}]"
+        r = c.obj(r, rp)
+        if r is None:
+            continue
+        c.unknown_keys(r, {"controller", "magnitudes", "passed", "failing"}, rp)
+        mags = c.obj(r.get("magnitudes", {}), f"{rp}.magnitudes") or {}
+        for k, v in mags.items():
+            c.number(v, f"{rp}.magnitudes[{k!r}]", minimum=0.0)
+        if r.get("passed") is not None and not isinstance(r.get("passed"), bool):
+            c.bad(f"{rp}.passed", r.get("passed"), "true, false or null")
+
+
+def _fault(c: _Checker, f: Any, fp: str) -> dict[str, Any] | None:
+    """One entry of ``faults`` (a flame-out), as the dict it is (None: not an object)."""
+    f = c.obj(f, fp)
+    if f is None:
+        return None
+    c.unknown_keys(f, {"controller", "jet", "t_fault", "task", "bounded", "bounded_until", "first_requirement",
+                       "first_figure", "first_t", "first_task_figure", "first_task_t", "replay", "error"}, fp)
+    c.string(c.key(f, "controller", fp), f"{fp}.controller", nonempty=True)
+    c.string(c.key(f, "jet", fp), f"{fp}.jet", nonempty=True)
+    c.number(c.key(f, "t_fault", fp), f"{fp}.t_fault", minimum=0.0)
+    for k in ("bounded_until", "first_t", "first_task_t"):
+        c.number(f.get(k), f"{fp}.{k}", allow_none=True, minimum=0.0)
+    if f.get("bounded") is not None and not isinstance(f.get("bounded"), bool):
+        c.bad(f"{fp}.bounded", f.get("bounded"), "true, false or null")
+    return dict(f)
 
 
 def parse_margins(d: Any, c: _Checker, path: str = "results.margins") -> Margins | None:
@@ -174,86 +260,21 @@ def parse_margins(d: Any, c: _Checker, path: str = "results.margins") -> Margins
         c.bad(f"{path}.axes", raw, "a list of axis objects")
         raw = []
     for i, a in enumerate(raw):
-        ap = f"{path}.axes[{i}]"
-        a = c.obj(a, ap)
-        if a is None:
-            continue
-        m0 = len(c.problems)
-        c.unknown_keys(a, {"name", "rid", "title", "symbol", "unit", "hi", "tol", "values", "chains"}, ap)
-        name = c.string(c.key(a, "name", ap), f"{ap}.name", nonempty=True)
-        rid = c.string(c.key(a, "rid", ap), f"{ap}.rid", nonempty=True)
-        title = c.string(a.get("title", ""), f"{ap}.title")
-        symbol = c.string(a.get("symbol", ""), f"{ap}.symbol")
-        unit = c.string(a.get("unit", ""), f"{ap}.unit")
-        hi = c.number(c.key(a, "hi", ap), f"{ap}.hi", minimum=0.0)
-        tol = c.number(a.get("tol"), f"{ap}.tol", allow_none=True, minimum=0.0)
-        values = None
-        if a.get("values") is not None:
-            v = c.array(a["values"], f"{ap}.values", 1)
-            values = tuple(float(x) for x in v) if v is not None else None
-        if tol is None and values is None:
-            c.bad(f"{ap}.tol", None, "a tolerance, or the values of an integer axis")
-        chains = []
-        craw = a.get("chains", [])
-        if not isinstance(craw, (list, tuple)):
-            c.bad(f"{ap}.chains", craw, "a list of chain objects")
-            craw = []
-        for j, ch in enumerate(craw):
-            parsed = _chain(c, ch, f"{ap}.chains[{j}]", hi)
-            if parsed is not None:
-                if ctrls is not None and parsed.controller not in ctrls:
-                    c.bad(f"{ap}.chains[{j}].controller", parsed.controller, f"one of the controllers {list(ctrls)}")
-                if tasks is not None and parsed.task not in tasks:
-                    c.bad(f"{ap}.chains[{j}].task", parsed.task, f"one of the tasks {list(tasks)}")
-                chains.append(parsed)
-        if len(c.problems) == m0:
-            axes.append(MarginAxis(name, rid, title or "", symbol or "", unit or "", hi, tol, values, tuple(chains)))
+        axis = _axis(c, a, f"{path}.axes[{i}]", ctrls, tasks)
+        if axis is not None:
+            axes.append(axis)
     combined = d.get("combined")
     if combined is not None:
-        cp = f"{path}.combined"
-        cm = c.obj(combined, cp)
-        if cm is not None:
-            c.unknown_keys(cm, {"n", "axes_per_combo", "passed", "rows"}, cp)
-            c.integer(c.key(cm, "n", cp), f"{cp}.n", minimum=0)
-            c.integer(c.key(cm, "axes_per_combo", cp), f"{cp}.axes_per_combo", minimum=1)
-            passed = c.obj(c.key(cm, "passed", cp), f"{cp}.passed") or {}
-            for k, v in passed.items():
-                c.integer(v, f"{cp}.passed[{k!r}]", minimum=0)
-            rows = cm.get("rows", [])
-            if not isinstance(rows, (list, tuple)):
-                c.bad(f"{cp}.rows", rows, "a list of combination rows")
-            else:
-                for i, r in enumerate(rows):
-                    rp = f"{cp}.rows[{i}]"
-                    r = c.obj(r, rp)
-                    if r is None:
-                        continue
-                    c.unknown_keys(r, {"controller", "magnitudes", "passed", "failing"}, rp)
-                    mags = c.obj(r.get("magnitudes", {}), f"{rp}.magnitudes") or {}
-                    for k, v in mags.items():
-                        c.number(v, f"{rp}.magnitudes[{k!r}]", minimum=0.0)
-                    if r.get("passed") is not None and not isinstance(r.get("passed"), bool):
-                        c.bad(f"{rp}.passed", r.get("passed"), "true, false or null")
+        _check_combined(c, combined, f"{path}.combined")
     faults = []
     fraw = d.get("faults", [])
     if not isinstance(fraw, (list, tuple)):
         c.bad(f"{path}.faults", fraw, "a list of flame-out objects")
         fraw = []
     for i, f in enumerate(fraw):
-        fp = f"{path}.faults[{i}]"
-        f = c.obj(f, fp)
-        if f is None:
-            continue
-        c.unknown_keys(f, {"controller", "jet", "t_fault", "task", "bounded", "bounded_until", "first_requirement",
-                           "first_figure", "first_t", "first_task_figure", "first_task_t", "replay", "error"}, fp)
-        c.string(c.key(f, "controller", fp), f"{fp}.controller", nonempty=True)
-        c.string(c.key(f, "jet", fp), f"{fp}.jet", nonempty=True)
-        c.number(c.key(f, "t_fault", fp), f"{fp}.t_fault", minimum=0.0)
-        for k in ("bounded_until", "first_t", "first_task_t"):
-            c.number(f.get(k), f"{fp}.{k}", allow_none=True, minimum=0.0)
-        if f.get("bounded") is not None and not isinstance(f.get("bounded"), bool):
-            c.bad(f"{fp}.bounded", f.get("bounded"), "true, false or null")
-        faults.append(dict(f))
+        fault = _fault(c, f, f"{path}.faults[{i}]")
+        if fault is not None:
+            faults.append(fault)
     if len(c.problems) != n0:
         return None
     return Margins(bool(quick), seed, plan or "", ctrls or (), tasks or (), tuple(axes),

@@ -95,7 +95,9 @@ def _vals(a: np.ndarray) -> Any:
     if np.issubdtype(a.dtype, np.integer):
         return a.tolist()
     a = a.astype(float)
-    return np.where(np.isfinite(a), a, None).tolist() if a.ndim else (float(a) if np.isfinite(a) else None)
+    # numpy's stubs have no overload of where() with a None branch (an object array)
+    return (np.where(np.isfinite(a), a, None).tolist()  # type: ignore[call-overload]
+            if a.ndim else (float(a) if np.isfinite(a) else None))
 
 
 def monitor_channels(trace: Trace) -> dict[str, tuple[dict, np.ndarray, list[dict]]]:
@@ -123,7 +125,7 @@ def monitor_channels(trace: Trace) -> dict[str, tuple[dict, np.ndarray, list[dic
 def _array(values: list, what: str) -> np.ndarray:
     """Per-sample JSON values (numbers, lists of numbers, None) as a float array (None -> NaN)."""
     width = next((len(v) for v in values if isinstance(v, list)), None)
-    out = []
+    out: list[Any] = []
     for v in values:
         if v is None:
             out.append(np.full(width, np.nan) if width is not None else np.nan)
@@ -149,17 +151,13 @@ def _rotation_error(R_B: np.ndarray, R_d: np.ndarray) -> np.ndarray:
     return np.arctan2(0.5 * np.linalg.norm(vee, axis=1), 0.5 * (np.trace(M, axis1=1, axis2=2) - 1.0))
 
 
-def read_trace(path: str | Path, scenario: str | None = None) -> tuple[Trace, list[str]]:
-    """The Trace of a recorded MCAP (module docstring) and notes on what it lacks (channels
-    not found or not on the time base, rows derived). ``scenario`` overrides the meta's (a
-    recording without jetcub's ``scenario`` metadata). Raises :class:`SchemaError` for a file
-    that is no MCAP or has no usable /state/base, OSError when it cannot be read."""
+def _read_messages(path: Path) -> tuple[dict[str, list[tuple[int, Any]]], dict[str, Any]]:
+    """The JSON messages of the :data:`FIELDS` channels, {topic: [(log time [ns], message)]} in file
+    order, and the ``scenario`` metadata (each value parsed as JSON where it is JSON text)."""
     from mcap.reader import make_reader
 
-    path = Path(path)
-    msgs: dict[str, list[tuple[int, dict]]] = {}
-    meta: dict = {}
-    notes: list[str] = []
+    msgs: dict[str, list[tuple[int, Any]]] = {}
+    meta: dict[str, Any] = {}
     try:
         with open(path, "rb") as f:
             reader = make_reader(f, validate_crcs=True)
@@ -181,6 +179,12 @@ def read_trace(path: str | Path, scenario: str | None = None) -> tuple[Trace, li
         raise
     except Exception as exc:  # noqa: BLE001 - the mcap reader's errors on a damaged file (McapError, struct.error, ...)
         raise SchemaError("mcap", [f"{path}: not a readable MCAP file ({type(exc).__name__}: {exc})"]) from None
+    return msgs, meta
+
+
+def _time_base(path: Path, msgs: dict[str, list[tuple[int, Any]]]) -> dict[int, int]:
+    """Log time [ns] -> sample index of the /state/base messages (one per control step, with t,
+    I_p_B and I_q_B); SchemaError otherwise."""
     if BASE not in msgs:
         raise SchemaError("mcap", [(f"{path}: no JSON channel {BASE} (the time base: t [s], I_p_B [m], I_q_B "
                                     "(x, y, z, w)); see docs/mcap-schema.md")])
@@ -191,8 +195,58 @@ def read_trace(path: str | Path, scenario: str | None = None) -> tuple[Trace, li
     missing = [k for k in ("t", "I_p_B", "I_q_B") if any(k not in m for _, m in base)]
     if missing:
         raise SchemaError("mcap", [f"{BASE}: messages without the field(s) {missing} (required)"])
-    index = {int(lt): i for i, lt in enumerate(times)}
-    N = len(base)
+    return {int(lt): i for i, lt in enumerate(times)}
+
+
+def _on_time_base(topic: str, got: list[tuple[int, Any]], index: dict[int, int], notes: list[str]) -> list[int] | None:
+    """The sample index of each of ``topic``'s messages; None (with a note) when the channel is not
+    used: a message off the time base, or several at one time."""
+    N = len(index)
+    at = [index.get(int(lt), -1) for lt, _ in got]
+    if any(i < 0 for i in at):
+        notes.append(f"{topic}: {sum(i < 0 for i in at)} message(s) at times that are not {BASE}'s: channel "
+                     "not used")
+        return None
+    if len(set(at)) != len(at):
+        notes.append(f"{topic}: several messages at one time: channel not used")
+        return None
+    if len(at) < N:
+        notes.append(f"{topic}: {N - len(at)} of {N} samples missing (NaN there)")
+    return at
+
+
+def _convert(vals: list[Any], what: str, row: str, conv: str | None, notes: list[str]) -> np.ndarray | None:
+    """One field's per-sample values (None where a sample lacks it) as its Trace row, converted as
+    :data:`FIELDS` says; None (with a note) for a Boolean field not true/false at every sample."""
+    if conv == "bool":
+        if any(not isinstance(v, bool) for v in vals):
+            notes.append(f"{what}: not true/false at every sample: row {row} absent")
+            return None
+        return np.asarray(vals, dtype=bool)
+    if conv == "quat":
+        q = _array(vals, what)
+        if q.ndim != 2 or q.shape[1] != 4:
+            raise SchemaError("mcap", [f"{what}: expected a quaternion (x, y, z, w) per message"])
+        return np.array([quat_xyzw_to_R(x) if np.all(np.isfinite(x)) and np.linalg.norm(x) > 0
+                         else np.full((3, 3), np.nan) for x in q])
+    a = _array(vals, what)
+    if conv == "deg":
+        a = np.radians(a)
+    elif conv == "us":
+        a = 1e-6 * a
+    return a
+
+
+def read_trace(path: str | Path, scenario: str | None = None) -> tuple[Trace, list[str]]:
+    """The Trace of a recorded MCAP (module docstring) and notes on what it lacks (channels
+    not found or not on the time base, rows derived). ``scenario`` overrides the meta's (a
+    recording without jetcub's ``scenario`` metadata). Raises :class:`SchemaError` for a file
+    that is no MCAP or has no usable /state/base, OSError when it cannot be read."""
+    path = Path(path)
+    msgs, meta = _read_messages(path)
+    index = _time_base(path, msgs)
+    N = len(index)  # the /state/base log times are distinct
+    notes: list[str] = []
     rows: dict[str, np.ndarray] = {}
     parts: dict[str, dict[int, np.ndarray]] = {}
     for topic, fields in FIELDS.items():
@@ -200,43 +254,20 @@ def read_trace(path: str | Path, scenario: str | None = None) -> tuple[Trace, li
             notes.append(f"no channel {topic}: rows {sorted({r.split('.')[0] for r, _ in fields.values()})} absent")
             continue
         got = msgs[topic]
-        at = [index.get(int(lt)) for lt, _ in got]
-        if any(i is None for i in at):
-            notes.append(f"{topic}: {sum(i is None for i in at)} message(s) at times that are not {BASE}'s: channel "
-                         "not used")
+        at = _on_time_base(topic, got, index, notes)
+        if at is None:
             continue
-        if len(set(at)) != len(at):
-            notes.append(f"{topic}: several messages at one time: channel not used")
-            continue
-        if len(at) < N:
-            notes.append(f"{topic}: {N - len(at)} of {N} samples missing (NaN there)")
         for fname, (row, conv) in fields.items():
             present = [(i, m[fname]) for i, (_, m) in zip(at, got) if fname in m]
             if not present:
                 continue
-            vals: list = [None] * N
+            vals: list[Any] = [None] * N
             for i, v in present:
                 vals[i] = v
-            what = f"{topic}.{fname}"
-            if conv == "bool":
-                if any(not isinstance(v, bool) for v in vals):
-                    notes.append(f"{what}: not true/false at every sample: row {row} absent")
-                    continue
-                rows[row] = np.asarray(vals, dtype=bool)
+            a = _convert(vals, f"{topic}.{fname}", row, conv, notes)
+            if a is None:
                 continue
-            if conv == "quat":
-                q = _array(vals, what)
-                if q.ndim != 2 or q.shape[1] != 4:
-                    raise SchemaError("mcap", [f"{what}: expected a quaternion (x, y, z, w) per message"])
-                rows[row] = np.array([quat_xyzw_to_R(x) if np.all(np.isfinite(x)) and np.linalg.norm(x) > 0
-                                      else np.full((3, 3), np.nan) for x in q])
-                continue
-            a = _array(vals, what)
-            if conv == "deg":
-                a = np.radians(a)
-            elif conv == "us":
-                a = 1e-6 * a
-            if "." in row:
+            if "." in row:  # one column of a row (the /attitude angles)
                 name, col = row.split(".")
                 parts.setdefault(name, {})[int(col)] = a
             else:

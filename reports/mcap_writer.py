@@ -3,9 +3,9 @@
 Log time of every message = the Trace's simulation time t [ns since t = 0]; message timestamps
 (FrameTransform, SceneEntity, Log) carry the same value, so the 3D panel and the plots agree.
 
-Channels (JSON-schema channels have an explicit schema name ``jetcub.<Name>``; every field's
-description gives its unit and frame; NaN — a quantity that does not apply to the controller —
-is written as null):
+Channels (JSON-schema channels have an explicit schema name ``jetcub.<Name>``, their schemas in
+:mod:`reports.mcap_schemas`; every field's description gives its unit and frame; NaN — a quantity
+that does not apply to the controller — is written as null):
 
 ==================== ===================== =================================================
 topic                schema                fields
@@ -56,6 +56,7 @@ from controller.frames import R_to_quat_xyzw, quat_x_to
 from .atomic import atomic_path, atomic_write_text
 from .bundle import trace_problems
 from .foxglove_layout import layout_json
+from .mcap_schemas import channel_schemas
 from .trace import Trace
 from .validation import SchemaError
 from .verdicts import Verdicts, validate_verdicts
@@ -75,77 +76,6 @@ V_FORMULA = ("V = 1/2 (c0+c1) tr(1 - R_d^T R) + 1/2 (c0+c1) h~^T I_0^-1 h~ + 1/2
 
 
 # --------------------------------------------------------------------------------------------
-# JSON schemas (one visible place: topic -> schema name, description, fields)
-# --------------------------------------------------------------------------------------------
-
-def _f(kind: str, n: int | None, desc: str, nullable: bool = False) -> dict:
-    base: dict[str, Any] = {"type": [kind, "null"] if nullable else kind}
-    if n is None:
-        return {**base, "description": desc}
-    return {"type": "array", "items": base, "minItems": n, "maxItems": n, "description": desc}
-
-
-def _schemas(m: int, n: int) -> dict[str, dict]:
-    """topic -> JSON schema; ``m`` jets, ``n`` joints."""
-    t = _f("number", None, "simulation time [s] of this control step")
-    num = lambda k, d, nul=True: _f("number", k, d, nul)  # noqa: E731
-    S = {
-        "/state/base": ("jetcub.StateBase", "Base (root_link) state, inertial frame I", {
-            "t": t, "I_p_B": num(3, "base origin position in I [m]", False),
-            "I_q_B": num(4, "base orientation ^I R_B as a unit quaternion (x, y, z, w)", False),
-            "I_v_B": num(3, "base origin velocity in I [m/s]"),
-            "I_omega_B": num(3, "base angular velocity, I coordinates [rad/s]")}),
-        "/state/com": ("jetcub.StateCom", "Centre of mass, inertial frame I", {
-            "t": t, "I_p_G": num(3, "CoM position in I [m]", False), "I_v_G": num(3, "CoM velocity in I [m/s]"),
-            "com_error": num(3, "I_p_G - I_p_G_ref in I [m]")}),
-        "/state/momentum": ("jetcub.StateMomentum", "Angular momentum about the CoM, G[B] (body axes)", {
-            "t": t, "G_B_h_w": num(3, "^{G[B]}h_omega, angular momentum about the CoM in body axes [kg m^2/s]"),
-            "G_B_h_w_dot": num(3, "its time derivative as the controller evaluates it (G[B]) [N m]")}),
-        "/state/joints": ("jetcub.StateJoints",
-                          "Joint positions and velocities (order: metadata scenario.joint_names)", {
-            "t": t, "s": num(n, "joint positions [rad]"), "ds": num(n, "joint velocities [rad/s]")}),
-        "/state/thrust": ("jetcub.StateThrust", "Jet thrusts (order: metadata scenario.jet_names)", {
-            "t": t, "T": num(m, "thrust magnitudes [N]"),
-            "dT": num(m, "thrust rates [N/s] (see metadata jetcub.dT_source)")}),
-        "/reference/com": ("jetcub.ReferenceCom", "CoM reference, inertial frame I", {
-            "t": t, "I_p_G_ref": num(3, "desired CoM position in I [m]"),
-            "I_v_G_ref": num(3, "desired CoM velocity in I [m/s]")}),
-        "/reference/attitude": ("jetcub.ReferenceAttitude", "Attitude reference R_d and its body rates", {
-            "t": t, "I_q_d": num(4, "desired base orientation ^I R_d as a unit quaternion (x, y, z, w)", False),
-            "d_omega_d": num(3, "desired angular velocity omega_d in desired-body axes [rad/s]"),
-            "d_omega_d_dot": num(3, "its time derivative [rad/s^2] (null if the Trace has no omega_d_dot)")}),
-        "/attitude": ("jetcub.Attitude", "Scenario attitude angles (controller.references convention) [deg]", {
-            "t": t, **{a: _f("number", None, f"actual {a} [deg], on the 360-degree branch nearest {a}_ref", True)
-                       for a in ("roll", "pitch", "yaw")},
-            **{f"{a}_ref": _f("number", None, f"reference {a} [deg] (continuous)", True)
-               for a in ("roll", "pitch", "yaw")}}),
-        "/inputs": ("jetcub.Inputs", "Controller outputs held over the control period", {
-            "t": t, "u1": num(m, "thrust rates u1 [N/s]"), "u2": num(n, "joint velocities u2 [rad/s]")}),
-        "/lemma1": ("jetcub.Lemma1", "Lemma 1 (task-based controller; null for the momentum-based one)", {
-            "t": t, "V": num(None, "Lyapunov function V (21)"), "V1": num(None, "1/2 (c0+c1) tr(1 - R_d^T R)"),
-            "V2": num(None, "1/2 (c0+c1) h~^T I_0^-1 h~"), "V3": num(None, "1/2 |h~dot + skv + h~|^2"),
-            "Vdot": num(None, "dV/dt from (22) along the measured state"),
-            "Vdot_closed": num(None, "dV/dt closed form (23)"),
-            "assumptions_hold": _f("boolean", None, "Lemma 1's assumptions hold at this step (null: not recorded)",
-                                   True),
-            "bounds_active": _f("boolean", None, "a QP bound (7b) changes the optimum", True),
-            "eq15_residual": num(None, "|^{G[B]}h_omega - I_0 ^B omega_B| (15) [kg m^2/s]"),
-            "eq20_residual": num(None, "|sigma_bar + A u1 + B_bar u3| (20)"),
-            "h_tilde_w": num(3, "h~ (17a), G[B] [kg m^2/s]"), "h_tilde_w_dot": num(3, "h~dot, G[B] [N m]"),
-            "skv": num(3, "vee(skew(R_d^T R)) (18b)")}),
-        "/feasibility": ("jetcub.Feasibility", "Rank conditions", {
-            "t": t, "sigma_A_Bbar": num(6, "singular values of [A B_bar] (20), descending"),
-            "sigma_Jw": num(3, "singular values of J_bar_omega^s (16), descending")}),
-        "/qp": ("jetcub.Qp", "QP (7) solve", {
-            "t": t, "status": _f("integer", None, "0 solved, else failed (safe input applied)", True),
-            "iterations": _f("integer", None, "OSQP iterations", True),
-            "solve_time_us": num(None, "solve time [microseconds]")}),
-    }
-    return {topic: {"title": name, "description": desc, "type": "object", "properties": props,
-                    "required": list(props)} for topic, (name, desc, props) in S.items()}
-
-
-# --------------------------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------------------------
 
@@ -159,7 +89,8 @@ def _vals(a: Any) -> Any:
     a = a.astype(float)
     if np.all(np.isfinite(a)):
         return a.tolist()
-    return np.where(np.isfinite(a), a, None).tolist() if a.ndim else None
+    # numpy's stubs have no overload of where() with a None branch (an object array)
+    return np.where(np.isfinite(a), a, None).tolist() if a.ndim else None  # type: ignore[attr-defined]
 
 
 def _dump(msg: dict) -> bytes:
@@ -235,6 +166,7 @@ class _View:
         # quaternions (representation change only)
         self.I_q_B = np.array([R_to_quat_xyzw(x) for x in rows["I_R_B"]])
         self.I_q_d = np.array([R_to_quat_xyzw(x) for x in rows["I_R_d"]]) if "I_R_d" in rows else None
+        self.dT: np.ndarray | None
         if "dT" in rows:
             self.dT, self.dT_source = np.asarray(rows["dT"], dtype=float), "Trace row dT (plant thrust rate)"
         elif self.T is not None:
@@ -257,6 +189,8 @@ class _View:
         self.base_name = self.link_names[0] if self.link_names else "root_link"
         self.jet_p, self.jet_l = self.get("jet_p"), self.get("jet_l")
         rpy, rpy_ref = self.get("rpy"), self.get("rpy_ref")
+        self.ref_deg: np.ndarray | None
+        self.act_deg: np.ndarray | None
         if rpy is not None and rpy_ref is not None:
             self.ref_deg = np.degrees(rpy_ref)
             self.act_deg = self.ref_deg + _wrap_deg(np.degrees(rpy) - self.ref_deg)
@@ -336,6 +270,7 @@ def _tf_message(v: _View, k: int, ts):
     from foxglove.messages import FrameTransforms
 
     if v.have_links:
+        assert v.link_p is not None and v.link_q is not None  # have_links
         tfs = [_transform(ts, name, v.link_p[k, i], v.link_q[k, i]) for i, name in enumerate(v.link_names)]
     else:
         tfs = [_transform(ts, v.base_name, v.rows["I_p_B"][k], v.I_q_B[k])]
@@ -379,6 +314,7 @@ def _scene_message(v: _View, k: int, ts):
                                          color=Color(r=c[0], g=c[1], b=c[2], a=0.9)))
         entities.append(SceneEntity(timestamp=ts, frame_id=WORLD, id="thrust", arrows=arrows))
     if v.have_links:
+        assert v.link_p is not None  # have_links
         pts = []
         for i, parent in enumerate(v.link_parents):
             if parent is None or parent not in v.link_names:
@@ -417,7 +353,7 @@ def _json_messages(v: _View, k: int) -> dict[str, dict]:
     if v.I_q_d is not None:
         out["/reference/attitude"] = {"I_q_d": _vals(v.I_q_d[k]), "d_omega_d": _vals(row("omega_d", k, nan3)),
                                       "d_omega_d_dot": _vals(row("omega_d_dot", k, nan3))}
-    if v.act_deg is not None:
+    if v.act_deg is not None and v.ref_deg is not None:  # both or neither
         out["/attitude"] = {**{a: float(v.act_deg[k, i]) for i, a in enumerate(("roll", "pitch", "yaw"))},
                             **{f"{a}_ref": float(v.ref_deg[k, i]) for i, a in enumerate(("roll", "pitch", "yaw"))}}
     hold, ba = rows.get("assumptions_hold"), rows.get("bounds_active")
@@ -453,7 +389,7 @@ def write_mcap(trace: Trace, path: str | Path, verdicts: Verdicts | Mapping | No
     path = Path(path)
     ver, urdf_bytes = _check_inputs(trace, verdicts, urdf_path)
     v = _View(trace)
-    schemas = _schemas(v.m, v.n)
+    schemas = channel_schemas(v.m, v.n)
     with atomic_path(path) as tmp:
         ctx = foxglove.Context()
         writer = foxglove.open_mcap(tmp, allow_overwrite=True, context=ctx)

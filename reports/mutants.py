@@ -67,6 +67,69 @@ class KillMatrix:
     wall_s: float | None = None
 
 
+def _kills(c: _Checker, kb_raw: Any, rp: str, cols: list[str] | tuple[str, ...],
+           st: Mapping[str, Any]) -> list[Kill]:
+    """A row's ``killed_by``: each id one of the columns, with the row's status of it."""
+    kills: list[Kill] = []
+    if not isinstance(kb_raw, (list, tuple)):
+        c.bad(f"{rp}.killed_by", kb_raw, "a list of {id, status, measured}")
+        kb_raw = []
+    for j, k in enumerate(kb_raw):
+        kp = f"{rp}.killed_by[{j}]"
+        k = c.obj(k, kp)
+        if k is None:
+            continue
+        kid = c.string(c.key(k, "id", kp), f"{kp}.id", nonempty=True)
+        kst = c.key(k, "status", kp)
+        if kst not in ("fail", "error"):
+            c.bad(f"{kp}.status", kst, "'fail' or 'error' (what kills a mutant)")
+        meas = c.string(k.get("measured", ""), f"{kp}.measured", allow_none=True) or ""
+        if kid is not None and kid not in cols:
+            c.bad(f"{kp}.id", kid, "one of the column requirements")
+        elif kid is not None and st.get(kid) != kst:
+            c.bad(f"{kp}.status", kst, f"the row's status of {kid} ({st.get(kid)!r})")
+        kills.append(Kill(kid or "", kst if kst in ("fail", "error") else "error", meas))
+    return kills
+
+
+def _row(c: _Checker, r: Any, rp: str, cols: list[str] | tuple[str, ...], names: set[str | None]) -> MutantRow | None:
+    """One entry of ``rows`` (``names``: the names of the rows before it, for duplicates)."""
+    r = c.obj(r, rp)
+    if r is None:
+        return None
+    m0 = len(c.problems)
+    c.unknown_keys(r, ROW_KEYS, rp)
+    name = c.string(c.key(r, "name", rp), f"{rp}.name", nonempty=True)
+    if name in names:
+        c.bad(f"{rp}.name", name, "a name used by no other row")
+    names.add(name)
+    group = c.string(r.get("group", ""), f"{rp}.group")
+    file = c.string(r.get("file", ""), f"{rp}.file")
+    models = c.string(r.get("models", ""), f"{rp}.models")
+    killed = c.key(r, "killed", rp)
+    if not isinstance(killed, bool):
+        c.bad(f"{rp}.killed", killed, "true or false")
+    run = c.key(r, "run", rp)
+    if run not in RUNS:
+        c.bad(f"{rp}.run", run, f"one of {RUNS}")
+    rw = c.number(r.get("wall_s"), f"{rp}.wall_s", allow_none=True, minimum=0.0)
+    st = c.obj(c.key(r, "statuses", rp), f"{rp}.statuses") or {}
+    if set(st) != set(cols):
+        c.bad(f"{rp}.statuses", sorted(st), f"one status per column requirement ({len(cols)})")
+    if not all(isinstance(v, str) for v in st.values()):
+        c.bad(f"{rp}.statuses", st, "status strings")
+    kills = _kills(c, c.key(r, "killed_by", rp), rp, cols, st)
+    if isinstance(killed, bool) and killed != bool(kills):
+        c.bad(f"{rp}.killed", killed, f"{bool(kills)} (killed exactly when killed_by is not empty)")
+    killing = sorted(k for k, v in st.items() if v in ("fail", "error"))
+    if sorted(k.id for k in kills) != killing:
+        c.bad(f"{rp}.killed_by", [k.id for k in kills], f"the columns whose status is fail or error ({killing})")
+    if len(c.problems) != m0:
+        return None
+    assert name is not None  # no problem: the name was read
+    return MutantRow(name, group or "", file or "", models or "", killed, run, rw, dict(st), tuple(kills))
+
+
 def parse_mutants(d: Any, c: _Checker, path: str = "results.mutants") -> KillMatrix | None:
     """The ``mutants`` section (module docstring); problems go to ``c``; None if any."""
     d = c.obj(d, path)
@@ -97,66 +160,18 @@ def parse_mutants(d: Any, c: _Checker, path: str = "results.mutants") -> KillMat
     if not isinstance(rows_raw, (list, tuple)):
         c.bad(f"{path}.rows", rows_raw, "a list of mutant rows")
         rows_raw = []
-    names = set()
+    names: set[str | None] = set()
     for i, r in enumerate(rows_raw):
-        rp = f"{path}.rows[{i}]"
-        r = c.obj(r, rp)
-        if r is None:
-            continue
-        m0 = len(c.problems)
-        c.unknown_keys(r, ROW_KEYS, rp)
-        name = c.string(c.key(r, "name", rp), f"{rp}.name", nonempty=True)
-        if name in names:
-            c.bad(f"{rp}.name", name, "a name used by no other row")
-        names.add(name)
-        group = c.string(r.get("group", ""), f"{rp}.group")
-        file = c.string(r.get("file", ""), f"{rp}.file")
-        models = c.string(r.get("models", ""), f"{rp}.models")
-        killed = c.key(r, "killed", rp)
-        if not isinstance(killed, bool):
-            c.bad(f"{rp}.killed", killed, "true or false")
-        run = c.key(r, "run", rp)
-        if run not in RUNS:
-            c.bad(f"{rp}.run", run, f"one of {RUNS}")
-        rw = c.number(r.get("wall_s"), f"{rp}.wall_s", allow_none=True, minimum=0.0)
-        st = c.obj(c.key(r, "statuses", rp), f"{rp}.statuses") or {}
-        if set(st) != set(cols):
-            c.bad(f"{rp}.statuses", sorted(st), f"one status per column requirement ({len(cols)})")
-        if not all(isinstance(v, str) for v in st.values()):
-            c.bad(f"{rp}.statuses", st, "status strings")
-        kb_raw = c.key(r, "killed_by", rp)
-        kills: list[Kill] = []
-        if not isinstance(kb_raw, (list, tuple)):
-            c.bad(f"{rp}.killed_by", kb_raw, "a list of {id, status, measured}")
-            kb_raw = []
-        for j, k in enumerate(kb_raw):
-            kp = f"{rp}.killed_by[{j}]"
-            k = c.obj(k, kp)
-            if k is None:
-                continue
-            kid = c.string(c.key(k, "id", kp), f"{kp}.id", nonempty=True)
-            kst = c.key(k, "status", kp)
-            if kst not in ("fail", "error"):
-                c.bad(f"{kp}.status", kst, "'fail' or 'error' (what kills a mutant)")
-            meas = c.string(k.get("measured", ""), f"{kp}.measured", allow_none=True) or ""
-            if kid is not None and kid not in cols:
-                c.bad(f"{kp}.id", kid, "one of the column requirements")
-            elif kid is not None and st.get(kid) != kst:
-                c.bad(f"{kp}.status", kst, f"the row's status of {kid} ({st.get(kid)!r})")
-            kills.append(Kill(kid or "", kst if kst in ("fail", "error") else "error", meas))
-        if isinstance(killed, bool) and killed != bool(kills):
-            c.bad(f"{rp}.killed", killed, f"{bool(kills)} (killed exactly when killed_by is not empty)")
-        killing = sorted(k for k, v in st.items() if v in ("fail", "error"))
-        if sorted(k.id for k in kills) != killing:
-            c.bad(f"{rp}.killed_by", [k.id for k in kills], f"the columns whose status is fail or error ({killing})")
-        if len(c.problems) == m0:
-            rows.append(MutantRow(name, group or "", file or "", models or "", killed, run, rw, dict(st), tuple(kills)))
+        row = _row(c, r, f"{path}.rows[{i}]", cols, names)
+        if row is not None:
+            rows.append(row)
     if rows and len(rows) == len(rows_raw) and score is not None:
         want = sum(r.killed for r in rows) / len(rows)
         if abs(score - want) > 1e-12:
             c.bad(f"{path}.score", score, f"{want:.6g} (killed rows / rows)")
     if len(c.problems) != n0:
         return None
+    assert suite is not None  # no problem: the suite was read
     return KillMatrix(suite, score, score_nb, tuple(cols), tuple(nothing), tuple(rows), wall)
 
 

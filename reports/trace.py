@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -38,7 +39,7 @@ class Trace:
     meta: dict = field(default_factory=dict)
     rows: dict = field(default_factory=dict)
 
-    def append(self, **values) -> None:
+    def append(self, **values: Any) -> None:
         for k, v in values.items():
             self.rows.setdefault(k, []).append(v)
 
@@ -55,9 +56,9 @@ class Trace:
 
         path = Path(path)
         with atomic_path(path) as tmp:
+            rows: dict[str, Any] = {k: np.asarray(v) for k, v in self.rows.items()}
             with open(tmp, "wb") as f:
-                np.savez_compressed(f, __meta__=np.array(json.dumps(self.meta)),
-                                    **{k: np.asarray(v) for k, v in self.rows.items()})
+                np.savez_compressed(f, __meta__=np.array(json.dumps(self.meta)), **rows)
         return path
 
     @classmethod

@@ -15,7 +15,7 @@ import numpy as np
 class SchemaError(ValueError):
     """Invalid report input; ``problems`` lists every violation as 'field: expected X, got Y'."""
 
-    def __init__(self, what: str, problems: list[str]):
+    def __init__(self, what: str, problems: list[str]) -> None:
         self.what = what
         self.problems = list(problems)
         super().__init__(f"invalid {what} ({len(problems)} problem{'s' * (len(problems) != 1)}):\n  "
@@ -35,7 +35,7 @@ def _show(v: Any) -> str:
 
 
 class _Checker:
-    def __init__(self):
+    def __init__(self) -> None:
         self.problems: list[str] = []
 
     def bad(self, path: str, value: Any, expected: str) -> None:
@@ -140,11 +140,6 @@ class _Checker:
     def unknown_keys(self, d: dict, allowed: set[str], path: str) -> None:
         for k in sorted(set(d) - allowed):
             self.problems.append(f"{path}.{k}: unknown field (expected one of {', '.join(sorted(allowed))})")
-
-
-def _all_set(*values: Any) -> bool:
-    """True when no value is None (identity test: works for arrays too)."""
-    return all(v is not None for v in values)
 
 
 def _json_able(v: Any) -> bool:

@@ -31,14 +31,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .validation import SchemaError, _all_set, _Checker, _json_able, _read_json
+from .validation import SchemaError, _Checker, _json_able, _read_json
 
 STATUSES = ("pass", "fail", "info", "error", "n/a")
 
 
 @dataclass(frozen=True)
-class Requirement:
-    """One verdict: ``id`` (e.g. ``TASK1-COM``), one-line ``title``, paper ``source``,
+class VerdictRecord:
+    """One row of verdicts.json as written and read back (the pipeline's own result type is
+    :class:`verification.requirements.registry.Verdict`, with its details; this record is what it
+    publishes): ``id`` (e.g. ``TASK1-COM``), one-line ``title``, paper ``source``,
     ``threshold`` and ``measured`` (any JSON value, shown as given), ``status`` pass|fail|info,
     ``evidence``: paths (relative to the output folder, or absolute) of the files that show it."""
 
@@ -74,7 +76,7 @@ class Verdicts:
 
     suite_version: str
     passed: bool
-    requirements: tuple[Requirement, ...]
+    requirements: tuple[VerdictRecord, ...]
     provenance: Provenance
     outputs_failed: tuple[str, ...] = ()
 
@@ -125,48 +127,15 @@ def _parse_verdicts(d: Any, c: _Checker, path: str = "verdicts") -> Verdicts | N
         c.bad(f"{path}.passed", passed, "true or false")
         passed = None
     reqs_raw = c.key(d, "requirements", path)
-    reqs: list[Requirement] = []
+    reqs: list[VerdictRecord] = []
     if reqs_raw is not None and not isinstance(reqs_raw, (list, tuple)):
         c.bad(f"{path}.requirements", reqs_raw, "a list of requirement objects")
     elif reqs_raw is not None:
         seen: set[str] = set()
         for i, r in enumerate(reqs_raw):
-            rp = f"{path}.requirements[{i}]"
-            r = c.obj(r, rp)
-            if r is None:
-                continue
-            c.unknown_keys(r, {"id", "title", "source", "threshold", "measured", "value", "status", "reason",
-                               "evidence", "robustness"}, rp)
-            rid = c.string(c.key(r, "id", rp), f"{rp}.id", nonempty=True)
-            if rid is not None:
-                rp = f"{path}.requirements[{i}] ({rid})"
-                if rid in seen:
-                    c.problems.append(f"{rp}.id: duplicate requirement id {rid!r}")
-                seen.add(rid)
-            title = c.string(c.key(r, "title", rp), f"{rp}.title")
-            source = c.string(c.key(r, "source", rp), f"{rp}.source")
-            thr, meas = c.key(r, "threshold", rp), c.key(r, "measured", rp)
-            for name, v in (("threshold", thr), ("measured", meas)):
-                if not _json_able(v):
-                    c.bad(f"{rp}.{name}", v, "a JSON value (number, string, bool, null, list, object; no NaN)")
-            status = c.key(r, "status", rp)
-            if status is not None and status not in STATUSES:
-                c.bad(f"{rp}.status", status, "one of " + ", ".join(repr(s) for s in STATUSES))
-                status = None
-            ev = c.key(r, "evidence", rp)
-            evidence: tuple[str, ...] = ()
-            if ev is not None:
-                if not isinstance(ev, (list, tuple)) or not all(isinstance(e, str) and e for e in ev):
-                    c.bad(f"{rp}.evidence", ev, "a list of file paths (strings)")
-                else:
-                    evidence = tuple(ev)
-            value = c.number(r.get("value"), f"{rp}.value", allow_none=True)
-            reason = c.string(r.get("reason", ""), f"{rp}.reason") or ""
-            if status in ("error", "n/a") and not reason:
-                c.problems.append(f"{rp}.reason: missing (required when status is {status!r})")
-            rob = _parse_robustness(r.get("robustness"), c, f"{rp}.robustness", status)
-            if _all_set(rid, title, source, status):
-                reqs.append(Requirement(rid, title, source, thr, meas, status, evidence, value, reason, rob))
+            verdict = _parse_verdict(r, c, path, i, seen)
+            if verdict is not None:
+                reqs.append(verdict)
     prov = _parse_provenance(c.key(d, "provenance", path), c, f"{path}.provenance") if "provenance" in d else None
     if passed is not None and reqs_raw is not None and len(reqs) == len(reqs_raw or []):
         failed = [r.id for r in reqs if r.status in ("fail", "error")]
@@ -176,13 +145,54 @@ def _parse_verdicts(d: Any, c: _Checker, path: str = "verdicts") -> Verdicts | N
         if not passed and not failed and not of:
             c.problems.append(f"{path}.passed: is false but no requirement has status 'fail' or 'error' and no "
                               "output failed")
-    if c.problems or not _all_set(suite, passed, prov):
+    if c.problems or suite is None or passed is None or prov is None:
         return None
     v = Verdicts(suite, passed, tuple(reqs), prov, tuple(of))
     if "exit_code" in d and d["exit_code"] != v.exit_code:
         c.bad(f"{path}.exit_code", d["exit_code"], f"{v.exit_code} (from the statuses and outputs_failed)")
         return None
     return v
+
+
+def _parse_verdict(r: Any, c: _Checker, path: str, i: int, seen: set[str]) -> VerdictRecord | None:
+    """Entry ``i`` of ``requirements`` (``seen``: the ids before it, for duplicates)."""
+    rp = f"{path}.requirements[{i}]"
+    r = c.obj(r, rp)
+    if r is None:
+        return None
+    c.unknown_keys(r, {"id", "title", "source", "threshold", "measured", "value", "status", "reason",
+                       "evidence", "robustness"}, rp)
+    rid = c.string(c.key(r, "id", rp), f"{rp}.id", nonempty=True)
+    if rid is not None:
+        rp = f"{path}.requirements[{i}] ({rid})"
+        if rid in seen:
+            c.problems.append(f"{rp}.id: duplicate requirement id {rid!r}")
+        seen.add(rid)
+    title = c.string(c.key(r, "title", rp), f"{rp}.title")
+    source = c.string(c.key(r, "source", rp), f"{rp}.source")
+    thr, meas = c.key(r, "threshold", rp), c.key(r, "measured", rp)
+    for name, v in (("threshold", thr), ("measured", meas)):
+        if not _json_able(v):
+            c.bad(f"{rp}.{name}", v, "a JSON value (number, string, bool, null, list, object; no NaN)")
+    status = c.key(r, "status", rp)
+    if status is not None and status not in STATUSES:
+        c.bad(f"{rp}.status", status, "one of " + ", ".join(repr(s) for s in STATUSES))
+        status = None
+    ev = c.key(r, "evidence", rp)
+    evidence: tuple[str, ...] = ()
+    if ev is not None:
+        if not isinstance(ev, (list, tuple)) or not all(isinstance(e, str) and e for e in ev):
+            c.bad(f"{rp}.evidence", ev, "a list of file paths (strings)")
+        else:
+            evidence = tuple(ev)
+    value = c.number(r.get("value"), f"{rp}.value", allow_none=True)
+    reason = c.string(r.get("reason", ""), f"{rp}.reason") or ""
+    if status in ("error", "n/a") and not reason:
+        c.problems.append(f"{rp}.reason: missing (required when status is {status!r})")
+    rob = _parse_robustness(r.get("robustness"), c, f"{rp}.robustness", status)
+    if rid is None or title is None or source is None or status is None:
+        return None
+    return VerdictRecord(rid, title, source, thr, meas, status, evidence, value, reason, rob)
 
 
 def _parse_robustness(d: Any, c: _Checker, path: str, status: str | None) -> dict | None:
@@ -217,7 +227,7 @@ def _parse_provenance(d: Any, c: _Checker, path: str) -> Provenance | None:
             c.bad(f"{path}.{k}", v, "a JSON value")
     commit = c.string(c.key(d, "git_commit", path), f"{path}.git_commit")
     pk = c.key(d, "packages", path)
-    packages = None
+    packages: dict[str, str] | tuple[str, ...] | None = None
     if isinstance(pk, Mapping) and all(isinstance(k, str) and isinstance(v, str) for k, v in pk.items()):
         packages = dict(pk)
     elif isinstance(pk, (list, tuple)) and all(isinstance(x, str) for x in pk):
@@ -235,7 +245,7 @@ def _parse_provenance(d: Any, c: _Checker, path: str) -> Provenance | None:
         c.problems.append(f"{path}.seed: missing (required; null when no randomness was used)")
     started = c.string(c.key(d, "started", path), f"{path}.started")
     dur = c.number(c.key(d, "duration_s", path), f"{path}.duration_s", minimum=0.0)
-    if not _all_set(commit, packages, fmu, started, dur):
+    if commit is None or packages is None or fmu is None or started is None or dur is None:
         return None
     return Provenance(commit, packages, fmu, seed, started, dur, extra)
 

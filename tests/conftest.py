@@ -5,9 +5,15 @@ from __future__ import annotations
 
 import os
 
-import pytest
-from hypothesis import HealthCheck, Phase, settings
-from jetcub_test_helpers import random_rotation, random_state  # noqa: F401  (re-exported for fixtures)
+from controller import numerics
+
+# the pinned floating-point environment of every jetcub process, before numpy is imported (here
+# and in every process the tests start)
+numerics.pin()
+
+import pytest  # noqa: E402
+from hypothesis import HealthCheck, Phase, settings  # noqa: E402
+from jetcub_test_helpers import random_rotation, random_state  # noqa: E402, F401  (re-exported for fixtures)
 
 settings.register_profile(
     "ci", max_examples=10, deadline=None, derandomize=True, print_blob=True,

@@ -72,6 +72,7 @@ def floor(path_or_name) -> int | None:
     if len(parts) < 2 or parts[0] != "verification":
         return None
     sub = parts[1].removesuffix(".py")
+    sub = "cli" if sub.startswith("cli_") else sub  # the command line's parts: verification/cli_*.py
     return FLOORS.index(sub) if sub in FLOORS else None
 
 
@@ -87,7 +88,8 @@ def test_imports_follow_the_architecture(pkg, path):
 
 
 def test_every_verification_module_sits_on_a_floor():
-    stray = [p.relative_to(ROOT) for p in (ROOT / "verification").glob("*.py") if p.stem not in ("__init__", "cli")]
+    stray = [p.relative_to(ROOT) for p in (ROOT / "verification").glob("*.py")
+             if p.stem != "__init__" and floor(p.relative_to(ROOT)) is None]
     assert not stray, f"modules outside verification's floors: {stray}"
 
 

@@ -121,6 +121,11 @@ def _row(trace: Trace, name: str) -> np.ndarray | None:
     return np.asarray(trace.rows[name]) if name in trace.rows else None
 
 
+def _time(trace: Trace) -> np.ndarray:
+    """The row ``t`` [s] (every checked Trace has it: reports.bundle.trace_problems)."""
+    return np.asarray(trace.rows["t"])
+
+
 def _missing(rows: list[str]) -> str:
     return f'<p class="note">Not shown: the Trace has no row {", ".join(_esc(r) for r in rows)}.</p>'
 
@@ -132,7 +137,7 @@ def _wrap_deg(a: np.ndarray) -> np.ndarray:
 
 
 def _fig_attitude(tr: Trace, F: _Figures, label: str) -> str:
-    t, rpy, ref = _row(tr, "t"), _row(tr, "rpy"), _row(tr, "rpy_ref")
+    t, rpy, ref = _time(tr), _row(tr, "rpy"), _row(tr, "rpy_ref")
     if rpy is None or ref is None:
         return _missing([r for r in ("rpy", "rpy_ref") if r not in tr.rows])
     ref_deg = np.degrees(ref)
@@ -152,7 +157,7 @@ def _fig_attitude(tr: Trace, F: _Figures, label: str) -> str:
 
 
 def _fig_com_error(tr: Trace, F: _Figures, label: str) -> str:
-    t, e = _row(tr, "t"), _row(tr, "com_error")
+    t, e = _time(tr), _row(tr, "com_error")
     if e is None:
         return _missing(["com_error"])
     fig = _figure(1, height=330)
@@ -167,7 +172,7 @@ def _fig_com_error(tr: Trace, F: _Figures, label: str) -> str:
 
 
 def _fig_thrust(tr: Trace, F: _Figures, label: str) -> str:
-    t, T = _row(tr, "t"), _row(tr, "T")
+    t, T = _time(tr), _row(tr, "T")
     if T is None:
         return _missing(["T"])
     names = list(tr.meta.get("jet_names") or [f"jet {k}" for k in range(T.shape[1])])
@@ -176,8 +181,9 @@ def _fig_thrust(tr: Trace, F: _Figures, label: str) -> str:
         _line(fig, *_xy(t, T[:, k], F.max_points), names[k] if k < len(names) else f"jet {k}", COLORS[k % 8])
     tmax, tmin = tr.meta.get("T_max"), tr.meta.get("T_min")
     drawn: set[tuple[str, float]] = set()
-    for kind, vals in (("max", tmax), ("min", tmin)):
-        for k, v in enumerate(vals or []):
+    for kind, given in (("max", tmax), ("min", tmin)):
+        vals = given or []
+        for k, v in enumerate(vals):
             if v is None or (kind, float(v)) in drawn:
                 continue
             drawn.add((kind, float(v)))
@@ -194,7 +200,7 @@ def _fig_thrust(tr: Trace, F: _Figures, label: str) -> str:
 
 
 def _fig_inputs(tr: Trace, F: _Figures, label: str) -> str:
-    t, u1, u2 = _row(tr, "t"), _row(tr, "u1"), _row(tr, "u2")
+    t, u1, u2 = _time(tr), _row(tr, "u1"), _row(tr, "u2")
     if u1 is None or u2 is None:
         return _missing([r for r in ("u1", "u2") if r not in tr.rows])
     names = list(tr.meta.get("jet_names") or [])
@@ -237,9 +243,8 @@ def _shade_intervals(fig, t: np.ndarray, hold: np.ndarray, rows: int) -> int:
 def _fig_lyapunov(tr: Trace, F: _Figures, label: str) -> str:
     import plotly.graph_objects as go
 
-    t, V, Vd = _row(tr, "t"), _row(tr, "V"), _row(tr, "Vdot")
-    task = V is not None and Vd is not None and np.isfinite(V).any()
-    if not task:
+    t, V, Vd = _time(tr), _row(tr, "V"), _row(tr, "Vdot")
+    if V is None or Vd is None or not np.isfinite(V).any():
         Vm = _row(tr, "Vm")
         if Vm is None or not np.isfinite(Vm).any():
             return _missing(["V", "Vdot"]) if V is None else \
@@ -280,7 +285,7 @@ def _fig_lyapunov(tr: Trace, F: _Figures, label: str) -> str:
 
 
 def _fig_feasibility(tr: Trace, F: _Figures, label: str) -> str:
-    t, sab, sjw = _row(tr, "t"), _row(tr, "sv_A_B"), _row(tr, "sv_Jw")
+    t, sab, sjw = _time(tr), _row(tr, "sv_A_B"), _row(tr, "sv_Jw")
     out = []
     if sab is None:
         out.append(_missing(["sv_A_B"]))
@@ -314,14 +319,14 @@ def _fig_feasibility(tr: Trace, F: _Figures, label: str) -> str:
 
 
 def _fig_residuals(tr: Trace, F: _Figures, label: str) -> str:
-    t = _row(tr, "t")
+    t = _time(tr)
     series = [(n, lbl) for n, lbl in (("residual", "|σ̄ + A u1 + B̄ u3| (20) [N m/s]"),
                                        ("eq15_residual", "|h_ω − I_0 ω| (15) [kg m²/s]")) if n in tr.rows]
     if not series:
         return ""
     fig = _figure(1, height=300)
     for i, (n, lbl) in enumerate(series):
-        y = np.abs(_row(tr, n).astype(float))
+        y = np.abs(np.asarray(tr.rows[n]).astype(float))
         if np.isfinite(y).any():
             _line(fig, *_xy(t, y, F.max_points), lbl, COLORS[i])
     fig.update_yaxes(type="log")
@@ -348,7 +353,7 @@ def _meta_table(meta: Mapping) -> str:
 
 
 def _run_section(label: str, tr: Trace, F: _Figures, linked: list[str], mcap: str | None) -> str:
-    t = _row(tr, "t")
+    t = _time(tr)
     head = (f'<section class="run" id="{_anchor("run", label)}"><h3>{_esc(label)}</h3>'
             f'<p>{_esc(tr.meta.get("controller", "?"))} controller, {_esc(tr.meta.get("joint_mode", "?"))} joints, '
             f"{t.size} control steps from {_fmt_num(float(t[0]))} s to {_fmt_num(float(t[-1]))} s.")

@@ -169,14 +169,15 @@ def _stable_section(s: StableRange) -> str:
                    f'({g.c0.size} × {g.c1.size} grid), {int(g.stable.sum())} of {g.stable.size} stable.{txt}'
                    f'</figcaption>{svg_stable_map_2d(g, s.paper)}</figure>')
     if s.momentum_based is not None:
-        g = s.momentum_based
+        g1 = s.momentum_based
         txt = ""
         if "c2" in s.paper:
-            inside = _inside(g.c2, s.paper["c2"])
+            inside = _inside(g1.c2, s.paper["c2"])
             txt = (f" Grid points strictly inside the paper's range: {int(inside.sum())}, of which unstable: "
-                   f"{int((inside & ~g.stable).sum())}.")
-        out.append(f'<figure id="fig-stable-momentum"><figcaption>Momentum-based controller: c2 ({g.c2.size} values), '
-                   f'{int(g.stable.sum())} stable.{txt}</figcaption>{svg_stable_map_1d(g, s.paper)}</figure>')
+                   f"{int((inside & ~g1.stable).sum())}.")
+        out.append(f'<figure id="fig-stable-momentum"><figcaption>Momentum-based controller: c2 ({g1.c2.size} '
+                   f'values), {int(g1.stable.sum())} stable.{txt}</figcaption>'
+                   f'{svg_stable_map_1d(g1, s.paper)}</figure>')
     ranges = ", ".join(f"{lo:g} &lt; {k} &lt; {hi:g}" for k, (lo, hi) in s.paper.items())
     return "".join(out) + _caption(f"Bundle <code>stable_range</code>. Outlined: the paper's ranges ({ranges}). "
                                    "Hover a cell for its gains and margin.")

@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from controller.frames import rpy_to_R, skew
-from controller.laws import FlightController, Measurement, RefPoint, damped_pinv
+from controller.laws import FlightController
+from controller.linalg import damped_pinv
 from controller.params import ControllerParams
+from controller.signals import Measurement, RefPoint
 from plant.dart_plant import JetPlant
 
 Z3 = np.zeros(3)
@@ -182,9 +184,9 @@ def test_eq20_is_eq19c_and_19d_at_the_qp_solution(urdf, model):
     hdot_B = R.T @ (k.A[3:] @ T) - np.cross(omega, h_B)
     E = R_d.T @ R
     skv = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
-    Ed = E @ skew(omega) - skew(ref.omega_d) @ E
+    Ed = E @ skew(omega) - skew(ref.d_omega_d) @ E
     skv_dot = 0.5 * np.array([Ed[2, 1] - Ed[1, 2], Ed[0, 2] - Ed[2, 0], Ed[1, 0] - Ed[0, 1]])
-    ht, ht_dot = h_B - I0 @ ref.omega_d, hdot_B
+    ht, ht_dot = h_B - I0 @ ref.d_omega_d, hdot_B
     hdd_B = -(np.eye(3) + p.c0 * P) @ ht_dot - p.c1 * P @ ht - skv_dot - p.c0 * P @ skv
     W = skew(omega)
     hdd_I = R @ (hdd_B + 2 * W @ hdot_B + skew(P @ hdot_B) @ h_B + W @ W @ h_B)

@@ -12,15 +12,9 @@ from scipy.integrate import quad
 from scipy.optimize import brentq
 
 from controller.frames import ATTITUDE_YAW_OFFSET, R_to_attitude, attitude_to_R, rpy_to_R, vee
+from controller.jets import Jet, body_rate_jets, smoothstep
 from controller.paper import CHIRP_AMPLITUDE, CHIRP_F0, CHIRP_K, FLIGHT_SPEED
-from controller.references import (
-    REFERENCES,
-    Jet,
-    body_rate_jets,
-    chirp_frequency,
-    make_reference,
-    smoothstep,
-)
+from controller.references import REFERENCES, chirp_frequency, make_reference
 
 NAMES = ["hover", "task1", "task2", "task3", "chirp"]
 P0 = np.array([0.3, -0.2, 5.0])  # CoM at t = 0 [m]

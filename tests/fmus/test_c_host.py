@@ -23,7 +23,8 @@ from controller.params import ControllerParams
 from fmus.build import ENV_LIBPYTHON, ENV_PYTHON, PYTHON_RECORD
 from fmus.plant_fmu import start_values
 from verification.loops.closed_loop import loop_setup
-from verification.loops.cosim import MAT3, XYZ, FmuInstance, controller_parameters, run_cosim, var_names
+from verification.loops.cosim import controller_parameters, run_cosim
+from verification.loops.fmu_instance import MAT3, XYZ, FmuInstance, var_names
 
 FMI2_INSTANTIATE_NULL = 3  # the C host's exit code when fmi2Instantiate returned NULL
 DURATION = 1.0

@@ -11,7 +11,8 @@ import pytest
 
 from controller.params import ControllerParams
 from verification.loops.closed_loop import loop_setup
-from verification.loops.cosim import ControllerFmu, FmuError, FmuInstance, PlantFmu
+from verification.loops.cosim import ControllerFmu, PlantFmu
+from verification.loops.fmu_instance import FmuError, FmuInstance
 
 FMI2_ERROR = 3
 H = 0.01

@@ -111,10 +111,10 @@ def test_fmutool_is_available():
 
 
 def test_every_diagnostics_field_is_an_fmu_output(descriptions):
-    """Guards against drift: a new controller.laws.Diagnostics field must get an FMU output."""
-    from controller.laws import Diagnostics
+    """Guards against drift: a new controller.signals.Diagnostics field must get an FMU output."""
     from controller.model import RobotModel
-    from fmus.controller_fmu import DIAGNOSTICS, diagnostic_labels
+    from controller.signals import Diagnostics
+    from fmus.controller_interface import DIAGNOSTICS, diagnostic_labels
     from verification.robot.urdf import urdf_path
 
     model = RobotModel(urdf_path())

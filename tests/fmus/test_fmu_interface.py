@@ -74,7 +74,7 @@ def rename(name: str, new: str):
 def test_contract_covers_every_shipped_diagnostic():
     """Every diagnostic output group of the shipped controller is in the contract, with the same
     type, unit and labels; every Trace row Lemma 1 reads is an optional output row."""
-    from fmus.controller_fmu import DIAGNOSTICS, JETS, JOINTS
+    from fmus.controller_interface import DIAGNOSTICS, JETS, JOINTS
     from verification.lemma1.sampled import ROWS
 
     by_prefix = {s.prefix: s for s in fc.OPTIONAL_OUTPUTS}

@@ -108,7 +108,8 @@ def test_a_tunable_change_takes_effect_at_the_next_step(urdf, fmu_paths, task1):
     """Tunable c0 set between steps acts from the next fmi2DoStep on, as if the gain changed in
     place: the FMU equals a FlightController with the new gain that continues the same QP solver
     (its OSQP history matters at the 1e-12 level, see fmus/controller_fmu.py)."""
-    from controller.laws import FlightController, Measurement
+    from controller.laws import FlightController
+    from controller.signals import Measurement
     from verification.loops.closed_loop import to_refpoint
 
     ctrl, plant, setup = open_loop(urdf, fmu_paths, task1, ControllerParams(), 1.0)
@@ -133,7 +134,7 @@ def test_a_tunable_change_takes_effect_at_the_next_step(urdf, fmu_paths, task1):
 
 @pytest.mark.parametrize("name", ["controller", "plant"])
 def test_deserializing_garbage_is_an_error_not_a_crash(urdf, fmu_paths, task1, name):
-    from verification.loops.cosim import FmuError
+    from verification.loops.fmu_instance import FmuError
 
     ctrl, plant, _ = open_loop(urdf, fmu_paths, task1, ControllerParams(), 0.1)
     with ctrl, plant:

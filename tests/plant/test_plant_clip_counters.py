@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from plant.dart_plant import DIVERGED_VELOCITY, GRAVITY, JetPlant, PlantConfig, PlantDiverged
+from plant.dart_plant import GRAVITY, JetPlant, PlantConfig, PlantDiverged
+from plant.joints import DIVERGED_VELOCITY
 
 START = {"I_p_B": np.array([0.0, 0.0, 5.0])}
 RATE = 100.0  # [N/s] = rate_max of every jet of the default URDF
@@ -192,7 +193,7 @@ def test_thrust_plan_is_the_step_by_step_recursion_bit_for_bit(plant):
     """The per-call thrust plan against the literal per-step update T ← clip(T + rate dt,
     T_min, T_max) (step 4) on random rates and starts, at and beyond the bounds, signed zeros
     included: every T_k, the forces a_k T_k and the clip amounts have the same bits."""
-    from plant.dart_plant import _clip
+    from plant.thrust import _clip
 
     rng = np.random.default_rng(11)
     T_min, T_max = bounds(plant)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from plant.dart_plant import JetPlant, PlantConfig, bounded_least_squares
+from plant.dart_plant import JetPlant, PlantConfig
+from plant.trim import bounded_least_squares
 
 
 @pytest.mark.parametrize(
@@ -72,7 +73,7 @@ def test_bounded_least_squares_matches_scipy_oracle():
 @pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-5, 1.0, np.pi - 1e-3, np.pi - 1e-7, np.pi])
 def test_base_orientation_roundtrip_including_near_pi(plant, angle):
     """The rotation-vector conversion at DART's FreeJoint boundary, small angles and near π."""
-    from plant.dart_plant import _exp_so3, _log_so3
+    from plant.skeleton import _exp_so3, _log_so3
 
     axis = np.array([0.3, -0.5, 0.81])
     axis /= np.linalg.norm(axis)

@@ -11,8 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from plant.dart_plant import JetPlant, PlantState, _log_so3
+from plant.dart_plant import JetPlant, PlantState
 from plant.sensors import Interface, InterfaceConfig, small_rotation
+from plant.skeleton import _log_so3
 
 START = {"I_p_B": np.array([0.0, 0.0, 5.0])}
 FIELDS = ("t", "I_p_B", "I_R_B", "I_v_B", "I_omega_B", "s", "ds", "T")

@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 from controller.frames import axis_angle_to_R
 from controller.params import ControllerParams
 from controller.references import make_reference
-from plant.dart_plant import bounded_least_squares
+from plant.trim import bounded_least_squares
 from reports.bundle import bundle_from_dict
 from reports.trace import Trace
 from verification.lemma1.sampled import lemma1_steps

@@ -27,8 +27,9 @@ from pathlib import Path
 
 import pytest
 
+from controller import numerics
 from verification.cli import main
-from verification.pipeline.executor import DaskExecutor, LocalExecutor
+from verification.pipeline.executor import DaskExecutor, LocalExecutor, WorkerEnvironmentError
 from verification.search import explore, falsify, falsify_case
 from verification.search.split import shard_seed, shard_sizes
 
@@ -130,8 +131,9 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _start_cluster(port: int, tmp: Path) -> list[subprocess.Popen]:
-    """`dask scheduler` on 127.0.0.1:port and one `dask worker` (process groups of their own)."""
+def _start_cluster(port: int, tmp: Path, **worker_env: str) -> list[subprocess.Popen]:
+    """`dask scheduler` on 127.0.0.1:port and one `dask worker` (process groups of their own;
+    ``worker_env``: variables the worker's environment has besides the test process's)."""
     from distributed import Client
 
     env = dict(os.environ, DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED="False")
@@ -139,7 +141,7 @@ def _start_cluster(port: int, tmp: Path) -> list[subprocess.Popen]:
                               "--no-dashboard"], env=env, start_new_session=True, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)
     worker = subprocess.Popen([sys.executable, "-m", "dask", "worker", f"tcp://127.0.0.1:{port}", "--nthreads", "1",
-                               "--nworkers", "1", "--host", "127.0.0.1", "--no-dashboard"], env=env,
+                               "--nworkers", "1", "--host", "127.0.0.1", "--no-dashboard"], env=dict(env, **worker_env),
                               start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
     while True:
@@ -290,3 +292,20 @@ def test_robustness_falsification_of_a_user_spec(tmp_path, capsys):
     before = (out / "falsify_cases.jsonl").read_text()
     assert main(argv) == 1
     assert (out / "falsify_cases.jsonl").read_text() == before
+
+
+@pytest.mark.skipif(not numerics.pinned_env(), reason="the floating-point pin is for x86-64 only")
+def test_a_worker_with_other_blas_kernels_is_refused_naming_the_fix(tmp_path):
+    """A `dask worker` started with other OpenBLAS kernels rounds differently (tests/controller/
+    test_numerics.py): the campaign refuses it at connect time, naming the worker, the two
+    environments and the variables to start it with."""
+    port = _free_port()
+    procs = _start_cluster(port, tmp_path, OPENBLAS_CORETYPE="Sandybridge")
+    try:
+        with pytest.raises(WorkerEnvironmentError) as info:
+            DaskExecutor(f"tcp://127.0.0.1:{port}", log=lambda *_: None).start()
+        msg = str(info.value)
+        assert "floating-point environment" in msg and "OPENBLAS_CORETYPE=Haswell" in msg, msg
+        assert "Sandybridge" in msg and "numpy.libs:Haswell" in msg, msg
+    finally:
+        _kill(procs)

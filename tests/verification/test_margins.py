@@ -11,9 +11,10 @@ import math
 import numpy as np
 import pytest
 
-from controller.laws import FlightController, Measurement
+from controller.laws import FlightController
 from controller.params import ControllerParams
 from controller.references import make_reference
+from controller.signals import Measurement
 from plant.dart_plant import PlantConfig
 from plant.sensors import InterfaceConfig
 from verification.loops.closed_loop import loop_setup, run_closed_loop, scheduled_s_r, to_refpoint

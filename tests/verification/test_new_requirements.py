@@ -11,8 +11,9 @@ import math
 import numpy as np
 import pytest
 
+from controller.jets import smoothstep
 from controller.paper import CHIRP_AMPLITUDE, CHIRP_F0, CHIRP_K
-from controller.references import RAMP_DURATION, make_reference, smoothstep
+from controller.references import RAMP_DURATION, make_reference
 from reports.trace import Trace
 from verification.pipeline.mutants import catalog as cat
 from verification.pipeline.mutants import runner

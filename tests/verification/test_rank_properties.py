@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given
 
-from controller.laws import Measurement
+from controller.signals import Measurement
 from verification.search.explore import RANK_RATIO_MIN, SV_JW_MIN, evaluate_rank
 from verification.search.strategies import flight_states
 

@@ -1,5 +1,5 @@
 """The reduced attitude loop (17)+(18) of Lemma 1 and its checks (verification/lemma1/{model,cases,checks}.py),
-on the shipped control-law functions (controller.laws), scipy's DOP853 and the analytic Task 1
+on the shipped control-law functions (controller.algebra), scipy's DOP853 and the analytic Task 1
 reference. Every check here can fail: the "power" tests show a failing case for each."""
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from controller import frames as fr
 from controller.frames import quat_xyzw_to_R, skew
 from verification.lemma1 import cases as rc
 from verification.lemma1 import checks as rk
+from verification.lemma1 import eq18a
 from verification.lemma1 import model as rm
 from verification.search.explore import replay, run_explore
 from verification.search.strategies import reduced_cases
@@ -77,7 +78,7 @@ def test_L1_checks_have_power_with_the_papers_printed_c1_term(I_ROBOT):
     l1_violations reports both, while (22) still equals the numerical dV/dt (the chain rule)."""
     c0, c1 = 30.0, 75.0
     I1 = rc.inertia_near(I_ROBOT, np.array([0.3, 1.0, 1.0]), np.zeros(3))  # the light axis 70 % lighter
-    assert rk.eq18a_form_min_eig(I_ROBOT, I1, c0, c1) < 0
+    assert eq18a.eq18a_form_min_eig(I_ROBOT, I1, c0, c1) < 0
     P, P1 = np.linalg.inv(I_ROBOT), np.linalg.inv(I1)
     X = -0.5 * c1 * (P - P1)
     lam, vec = np.linalg.eigh(np.block([[c0 * P, X], [X.T, c1 * P1]]))
@@ -141,7 +142,7 @@ def test_inertia_path_interpolates_and_feeds_eq18a(I_ROBOT):
     for t in ts:
         np.testing.assert_allclose(path(t), drift(t), atol=1e-12)
     np.testing.assert_allclose(path(1.05), drift(1.05), rtol=1e-4)
-    r = rk.check_eq18a_inertia(np.random.default_rng(1), G_B_I_ref=I_ROBOT, inertia_path=path, ratios=(0.1,),
+    r = eq18a.check_eq18a_inertia(np.random.default_rng(1), G_B_I_ref=I_ROBOT, inertia_path=path, ratios=(0.1,),
                                n_per=1, t_final=1.0)
     assert set(r.measured["by_variant"]) == {"drift 0.1", "robot inertia path"}
     assert abs(r.measured["robot_path_max_drift_ratio"] - 0.1) < 1e-3

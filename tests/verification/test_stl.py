@@ -305,18 +305,28 @@ def test_statuses_equal_the_python_figures(runs, results, paper_specs, name):
             assert r.robustness == pytest.approx(fig.bound - fig.measured, abs=1e-15), r.spec
 
 
-def test_failing_runs_fail_what_they_should(runs, results):
+def test_failing_runs_fail_what_they_should(runs, results, paper_specs):
     st = {name: {r.spec: r for r in rs} for name, rs in results.items()}
     assert st["task1"]["TASK1-COM.throughout"].status == "pass"
     off = st["task1-offset"]["TASK1-COM.throughout"]
     assert off.status == "fail" and off.robustness < 0 and off.t_worst is not None and off.unit == "m"
     bad = st["task2-frozen-I0"]
-    for sid in ("TASK2-COM.recovery", "INPUT-BOUNDS.no-safe-input", "THRUST-LIMITS.qp-ok",
-                "THRUST-LIMITS.full-length"):
+    for sid in ("TASK2-COM.recovery", "INPUT-BOUNDS.no-safe-input", "THRUST-LIMITS.qp-ok"):
         assert bad[sid].status == "fail", (sid, bad[sid])
     # the QP failed: its NaN solution at those steps is excused by the premise, not a violation
     assert bad["INPUT-BOUNDS.u1"].status == "pass" and math.isfinite(bad["INPUT-BOUNDS.u1"].robustness)
-    assert "diverged" in bad["THRUST-LIMITS.full-length"].reason
+    # a run whose plant diverged (where the frozen-I_0 run leaves the flight envelope, it diverges
+    # on some machines' rounding and not on others': the trace is cut there and marked, as the loop does)
+    frozen = runs["task2-frozen-I0"]
+    n = int(np.searchsorted(frozen["t"], 12.0))
+    cut = _copy(frozen, n, diverged={"t": float(frozen["t"][n - 1]), "reason": "velocity above 1e4"})
+    full = {r.spec: r for r in stl.evaluate_all(paper_specs, cut)}["THRUST-LIMITS.full-length"]
+    assert full.status == "fail" and "diverged" in full.reason, full
+    whole = bad["THRUST-LIMITS.full-length"]
+    if frozen.meta["diverged"] is None:
+        assert whole.status == "pass"
+    else:
+        assert whole.status == "fail" and "diverged" in whole.reason
     doc = json.loads(json.dumps([r.as_dict() for r in results["task2-frozen-I0"]], allow_nan=False))
     safe = next(d for d in doc if d["spec"] == "INPUT-BOUNDS.no-safe-input")
     assert safe["robustness"] is None and safe["robustness_text"].startswith("-inf") and safe["n_violations"] > 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 
 import numpy as np
 
@@ -82,7 +83,7 @@ def random_case(rng: np.random.Generator, G_B_I_ref: np.ndarray, max_angle: floa
                        reference=reference, R_d0=R_d0)
 
 
-def robot_inertia(urdf=None) -> np.ndarray:
+def robot_inertia(urdf: str | os.PathLike[str] | None = None) -> np.ndarray:
     """^{G[B]}I of the robot at its home posture [kg m²] (``Kinematics.G_B_Ilock``, I_R_B = 1);
     computed once per URDF file (a fresh copy returned each call)."""
     from verification.robot.urdf import urdf_path

@@ -1,6 +1,6 @@
 """The Lemma 1 requirements measured on the reduced loop (:mod:`verification.lemma1.model`):
-L1-REDUCED (V̇ ≤ 0 along (17)+(18)), L1-LOCAL (convergence against the linear prediction) and
-EQ18A-INERTIA (the printed c1 term of (18a)).
+L1-REDUCED (V̇ ≤ 0 along (17)+(18)) and L1-LOCAL (convergence against the linear prediction);
+EQ18A-INERTIA (the printed c1 term of (18a)) is in :mod:`verification.lemma1.eq18a`.
 
 Each check takes an injected ``numpy.random.Generator`` (every random number comes from it, so a
 seed reproduces a run bit for bit) and ``quick`` (few cases, short horizons), and returns a
@@ -11,16 +11,15 @@ value, bound, ...)). The thresholds are defined once, here.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from controller.frames import axis_angle_to_R
-from controller.references import make_reference
 from verification.lemma1.cases import (
     random_case,
-    random_symmetric_unit,
     robot_inertia,
     uniform_rotation_from,
     unit_vector_from,
@@ -31,10 +30,8 @@ from verification.lemma1.model import (
     LOCAL_TOL,
     REFERENCES,
     RTOL,
-    InertiaPath,
     ReducedCase,
     ReducedRun,
-    inertia_path_from_trace,
     numerical_dVdt,
     replace_case,
     simulate,
@@ -54,6 +51,9 @@ LOCAL_MAX_INITIAL = math.radians(60.0)
 #: L1-REDUCED: initial attitude errors up to this [rad]
 REDUCED_MAX_INITIAL = math.radians(120.0)
 
+#: ``map``-like: (job function, jobs) -> results in job order (the builtin, a process pool's, an executor's mapper)
+MapFn = Callable[[Callable[[Any], Any], Iterable[Any]], Iterable[Any]]
+
 
 # ---------------------------------------------------------------------------------------------
 # Check results
@@ -69,7 +69,7 @@ class Violation(NamedTuple):
     case: int = -1
     quantity: str = ""
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return dict(time=float(self.time), value=float(self.value), bound=float(self.bound), case=int(self.case),
                     quantity=self.quantity)
 
@@ -77,14 +77,14 @@ class Violation(NamedTuple):
 class CheckResult(NamedTuple):
     """(measured: JSON-able dict, violations: list of Violation); ``passed`` = no violation."""
 
-    measured: dict
-    violations: list
+    measured: dict[str, Any]
+    violations: list[Violation]
 
     @property
     def passed(self) -> bool:
         return not self.violations
 
-    def to_dict(self, max_violations: int = 50) -> dict:
+    def to_dict(self, max_violations: int = 50) -> dict[str, Any]:
         return dict(measured=self.measured, n_violations=len(self.violations),
                     violations=[v.to_dict() for v in self.violations[:max_violations]])
 
@@ -138,7 +138,7 @@ def rounding_floors(run: ReducedRun, h: float = FD_STEP) -> tuple[np.ndarray, np
     return dV, dVdot, 1.5 * dV / h
 
 
-def l1_margins(run: ReducedRun, with_dvdt: bool = True) -> tuple[L1Margins, dict]:
+def l1_margins(run: ReducedRun, with_dvdt: bool = True) -> tuple[L1Margins, dict[str, np.ndarray]]:
     """Margins of one run and the per-sample arrays (for the violations):
 
     r1 = V̇/max(1, V); r2 = |V̇22 − V̇23| / max(|V̇23|, S, δV̇); r3 = |V̇22 − dV/dt| / (|V̇22| + e_FD/1e-3)
@@ -162,7 +162,9 @@ def l1_margins(run: ReducedRun, with_dvdt: bool = True) -> tuple[L1Margins, dict
     return m, dict(r1=r1, r2=r2, r3=r3, ok=ok, dVdt=num)
 
 
-def l1_violations(run: ReducedRun, arrays: dict, case_index: int) -> list[Violation]:
+def l1_violations(run: ReducedRun, arrays: dict[str, np.ndarray], case_index: int) -> list[Violation]:
+    """The samples of one run (case ``case_index``) that break a bound of L1-REDUCED; ``arrays`` from
+    :func:`l1_margins`."""
     out = []
     for i in np.flatnonzero(run.Vdot > VDOT_TOL * np.maximum(1.0, run.V)):
         out.append(Violation(float(run.t[i]), float(run.Vdot[i]), float(VDOT_TOL * max(1.0, run.V[i])), case_index,
@@ -181,18 +183,19 @@ def l1_violations(run: ReducedRun, arrays: dict, case_index: int) -> list[Violat
 # ---------------------------------------------------------------------------------------------
 
 
-def _case_summary(i: int, case: ReducedCase) -> dict:
+def case_summary(i: int, case: ReducedCase) -> dict[str, Any]:
+    """The row fields every check reports for case ``i``: reference, gains, initial error, I_0's eigenvalues."""
     return dict(case=i, reference=case.reference, c0=case.c0, c1=case.c1,
                 initial_error_deg=math.degrees(case.initial_error_angle),
                 I0_eigenvalues=np.linalg.eigvalsh(case.G_B_I0).tolist())
 
 
-def l1_reduced_job(job: tuple) -> tuple[dict, list]:
+def l1_reduced_job(job: tuple[int, ReducedCase, float, float]) -> tuple[dict[str, Any], list[Violation]]:
     """(index, case, t_final, sample_dt) -> (per-case measures, violations) for L1-REDUCED."""
     i, case, t_final, dt = job
     run = simulate(case, t_final, dt)
     m, arrays = l1_margins(run)
-    row = _case_summary(i, case)
+    row = case_summary(i, case)
     row.update(max_vdot_ratio=m.vdot_ratio, max_vdot_ratio_t=m.vdot_ratio_t, max_eq22_23_rel=m.eq22_23,
                max_dvdt_rel=_json_float(m.dvdt), max_dvdt_rel_t=m.dvdt_t, n_dvdt_samples=m.n_dvdt,
                n_floor_eq22_23=m.n_floor_eq22_23, n_floor_dvdt=m.n_floor_dvdt,
@@ -201,13 +204,13 @@ def l1_reduced_job(job: tuple) -> tuple[dict, list]:
     return row, l1_violations(run, arrays, i)
 
 
-def local_job(job: tuple) -> dict:
+def local_job(job: tuple[int, ReducedCase, str, float, float, float | None]) -> dict[str, Any]:
     """(index, case, group, nominal initial error [deg], horizon [s], predicted time [s] or None) ->
     convergence measures for L1-LOCAL."""
     i, case, group, angle_deg, horizon, t_pred = job
     run = simulate(case, horizon, 0.05, rtol=LOCAL_TOL, atol=LOCAL_TOL)
     tc = convergence_time(run)
-    row = _case_summary(i, case)
+    row = case_summary(i, case)
     bound = None if t_pred is None else LOCAL_RATE_MARGIN * t_pred
     row.update(initial_error_deg=angle_deg, group=group, convergence_time_s=_json_float(tc),
                predicted_time_s=t_pred, bound_s=bound,
@@ -216,7 +219,7 @@ def local_job(job: tuple) -> dict:
     return row
 
 
-def _rate_job(job: tuple) -> float:
+def _rate_job(job: tuple[np.ndarray, str, float, float]) -> float:
     I0, reference, c0, c1 = job
     return linear_decay_rate(I0, c0, c1, reference)
 
@@ -239,24 +242,6 @@ def linear_time_to_1deg(rate: float, initial_error_rad: float) -> float:
     return max(0.0, math.log(initial_error_rad / LOCAL_ANGLE_TOL)) / rate
 
 
-def eq18a_job(job: tuple) -> tuple[dict, list]:
-    """(index, case, label, t_final, inertia or None) -> (measures, violations) for EQ18A-INERTIA."""
-    i, case, label, t_final, inertia = job
-    run = simulate(case, t_final, 0.02, rtol=LOCAL_TOL, atol=LOCAL_TOL, inertia=inertia)
-    r = run.Vdot / np.maximum(1.0, run.V)
-    k = int(np.argmax(r))
-    viol = [Violation(float(run.t[j]), float(run.Vdot[j]), float(VDOT_TOL * max(1.0, run.V[j])), i,
-                      f"Vdot(22) with the paper's c1 term ({label})") for j in np.flatnonzero(r > VDOT_TOL)]
-    inertia_t = run.loop.inertia
-    form = min(eq18a_form_min_eig(case.G_B_I0, inertia_t(float(t)), case.c0, case.c1) for t in run.t)
-    row = _case_summary(i, case)
-    row.update(variant=label, drift_ratio=case.drift_ratio, form_min_eig_ratio=form, max_vdot=float(run.Vdot.max()),
-               max_vdot_ratio=float(r[k]), at_t=float(run.t[k]), n_positive=int((r > VDOT_TOL).sum()),
-               n_samples=int(r.size), max_gap_to_eq23=float(np.abs(run.Vdot - run.Vdot_closed).max()),
-               final_error_deg=math.degrees(run.rot_error[-1]))
-    return row, viol
-
-
 # ---------------------------------------------------------------------------------------------
 # L1-REDUCED
 # ---------------------------------------------------------------------------------------------
@@ -270,8 +255,8 @@ def l1_reduced_cases(rng: np.random.Generator, n: int, G_B_I_ref: np.ndarray) ->
 
 
 def check_l1_reduced(rng: np.random.Generator, quick: bool = False, G_B_I_ref: np.ndarray | None = None,
-                     n_cases: int | None = None, t_final: float | None = None, map_fn=map,
-                     law: dict | None = None) -> CheckResult:
+                     n_cases: int | None = None, t_final: float | None = None, map_fn: MapFn = map,
+                     law: dict[str, Any] | None = None) -> CheckResult:
     """L1-REDUCED (Lemma 1, eqs. 17–18, 21–23) over random cases (:func:`l1_reduced_cases`: I_0
     near the robot's, c0, c1 in [30, 75], initial errors up to 120°, |ω̃(0)| ≤ 0.5 rad/s):
 
@@ -345,8 +330,10 @@ LOCAL_EXTRA = 5.0
 
 
 def check_l1_local(rng: np.random.Generator, quick: bool = False, G_B_I_ref: np.ndarray | None = None,
-                   required_deg=None, scan_deg=None, gains=None, references=None, scan_references=("constant",),
-                   map_fn=map, law=None) -> CheckResult:
+                   required_deg: Sequence[float] | None = None, scan_deg: Sequence[float] | None = None,
+                   gains: Sequence[tuple[float, float]] | None = None, references: Sequence[str] | None = None,
+                   scan_references: Sequence[str] = ("constant",), map_fn: MapFn = map,
+                   law: dict[str, Any] | None = None) -> CheckResult:
     """L1-LOCAL (ours): from rest relative to R_d (ω̃ = 0, h̃̇ = 0) and an initial attitude error θ0
     (random axis) up to 60°, the rotation error falls below 1° — and stays below — no later than
     LOCAL_RATE_MARGIN × the time the slowest mode of the loop linearised about R = R_d predicts for
@@ -420,100 +407,5 @@ def check_l1_local(rng: np.random.Generator, quick: bool = False, G_B_I_ref: np.
         worst_time_over_prediction=_json_float(max(ratios)) if ratios else None,
         margin=LOCAL_RATE_MARGIN, tolerance_deg=math.degrees(LOCAL_ANGLE_TOL), runs=rows,
         linear_rates={f"{ref} c0={c0:g} c1={c1:g}": rate for (ref, c0, c1), rate in rates.items()},
-    )
-    return CheckResult(measured, violations)
-
-
-# ---------------------------------------------------------------------------------------------
-# EQ18A-INERTIA (informational)
-# ---------------------------------------------------------------------------------------------
-
-#: drift ratios max_t |^{G[B]}I − I_0|_F / |I_0|_F scanned (the robot's along Task 1: ~0.1, measured
-#: by :func:`robot_inertia_path`)
-DRIFT_RATIOS = (0.02, 0.05, 0.1, 0.2, 0.4)
-
-
-def eq18a_form_min_eig(G_B_I0: np.ndarray, G_B_I: np.ndarray, c0: float, c1: float) -> float:
-    """With ^{G[B]}I⁻¹ =: P1 in the c1 term, V̇ (22) along (17)+(18a) is the quadratic form
-
-        V̇ = −c0 aᵀPa − c1 bᵀP1 b + c1 bᵀ(P − P1) a = −zᵀ Q z,  z = (a, b), a = h̃̇ + skv, b = h̃,
-        Q = [[c0 P, −c1 (P − P1)/2], [−c1 (P − P1)/2, c1 P1]],  P = I_0⁻¹
-
-    (a and b are free coordinates of the state). Returns λ_min(Q)/λ_max(Q): < 0 iff some state
-    has V̇ > 0, i.e. Lemma 1's proof fails for that ^{G[B]}I; = the proof's margin for P1 = P."""
-    P = np.linalg.inv(np.asarray(G_B_I0, dtype=float))
-    P1 = np.linalg.inv(np.asarray(G_B_I, dtype=float))
-    X = -0.5 * c1 * (P - P1)
-    Q = np.block([[c0 * P, X], [X.T, c1 * P1]])
-    lam = np.linalg.eigvalsh(0.5 * (Q + Q.T))
-    return float(lam[0] / lam[-1])
-
-
-def robot_inertia_path(duration: float = 10.0, urdf=None) -> InertiaPath:
-    """The robot's ^{G[B]}I(s(t)) along a closed-loop Task 1 run (task-based controller, default
-    parameters, ``verification.loops.closed_loop.run_closed_loop``) of ``duration`` seconds."""
-    from controller.model import RobotModel
-    from controller.params import ControllerParams
-    from verification.loops.closed_loop import run_closed_loop
-    from verification.robot.urdf import urdf_path
-
-    urdf = urdf_path() if urdf is None else urdf
-    trace = run_closed_loop(urdf, make_reference("task1"), ControllerParams(), duration,
-                            record_links=False)
-    return inertia_path_from_trace(trace, RobotModel(urdf))
-
-
-def check_eq18a_inertia(rng: np.random.Generator, quick: bool = False, G_B_I_ref: np.ndarray | None = None,
-                        inertia_path: InertiaPath | None = None, ratios=None, n_per: int | None = None,
-                        t_final: float | None = None, map_fn=map) -> CheckResult:
-    """EQ18A-INERTIA (informational): (18a) as printed, ^{G[B]}I(t)⁻¹ in the c1 term, in the reduced
-    loop (17) (which keeps I_0: (15) is enforced by (16)). ^{G[B]}I(t) is an :class:`InertiaDrift`
-    of relative size ``ratios`` (default DRIFT_RATIOS; quick: 0.1), random direction, period 8 s,
-    and — if given — the robot's own ^{G[B]}I(s(t)) along a closed-loop run (``inertia_path``,
-    e.g. :func:`robot_inertia_path`; then I_0 = inertia_path(0)). Cases: random (initial errors up
-    to 60°, gains in [30, 75], both references). Reports the worst V̇ (22, along the flow) and
-    V̇/max(1, V); a violation is a sample where V̇ > 1e-9·max(1, V) (Lemma 1's conclusion fails)."""
-    G_B_I_ref = robot_inertia() if G_B_I_ref is None else np.asarray(G_B_I_ref, dtype=float)
-    ratios = ((0.1,) if quick else DRIFT_RATIOS) if ratios is None else tuple(ratios)
-    n_per = (2 if quick else 4) if n_per is None else int(n_per)
-    t_final = (4.0 if quick else 10.0) if t_final is None else float(t_final)
-    jobs = []
-    for ratio in ratios:
-        for j in range(n_per):
-            base = random_case(rng, G_B_I_ref, math.radians(60.0), REFERENCES[j % 2])
-            case = replace_case(base, drift_ratio=float(ratio), drift_D=random_symmetric_unit(rng))
-            jobs.append((len(jobs), case, f"drift {ratio:g}", t_final, None))
-    if inertia_path is not None:
-        I0 = inertia_path(0.0)
-        for j in range(n_per):
-            base = random_case(rng, I0, math.radians(60.0), REFERENCES[j % 2])
-            jobs.append((len(jobs), replace_case(base, G_B_I0=I0), "robot inertia path", t_final, inertia_path))
-    rows, violations = [], []
-    for row, viol in map_fn(eq18a_job, jobs):
-        rows.append(row)
-        violations += viol
-    by_variant: dict = {}
-    for r in rows:
-        v = by_variant.setdefault(r["variant"], dict(worst_vdot=-math.inf, worst_vdot_ratio=-math.inf, n_positive=0,
-                                                     min_form_eig_ratio=math.inf))
-        v["worst_vdot"] = max(v["worst_vdot"], r["max_vdot"])
-        v["worst_vdot_ratio"] = max(v["worst_vdot_ratio"], r["max_vdot_ratio"])
-        v["n_positive"] += r["n_positive"]
-        v["min_form_eig_ratio"] = min(v["min_form_eig_ratio"], r["form_min_eig_ratio"])
-    # worst case over states (not only the visited ones): the robot's path at the gain corners
-    path_form = None
-    if inertia_path is not None:
-        I0 = inertia_path.G_B_I[0]
-        path_form = {f"c0={c0:g},c1={c1:g}": min(eq18a_form_min_eig(I0, M, c0, c1) for M in inertia_path.G_B_I)
-                     for c0, c1 in LOCAL_GAINS}
-    positive = [r["drift_ratio"] for r in rows if r["variant"].startswith("drift") and r["n_positive"]]
-    measured = dict(
-        worst_vdot=max(r["max_vdot"] for r in rows), worst_vdot_ratio=max(r["max_vdot_ratio"] for r in rows),
-        smallest_drift_ratio_with_positive_vdot=min(positive) if positive else None,
-        robot_path_max_drift_ratio=(None if inertia_path is None else float(max(
-            np.linalg.norm(M - inertia_path.G_B_I[0]) for M in inertia_path.G_B_I)
-            / np.linalg.norm(inertia_path.G_B_I[0]))),
-        robot_path_form_min_eig_ratio=path_form,
-        horizon_s=t_final, by_variant=by_variant, runs=rows,
     )
     return CheckResult(measured, violations)

@@ -30,6 +30,7 @@ and python-control's ``linearize`` of it, so the linear model is checked against
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import control
 import numpy as np
@@ -79,7 +80,7 @@ def linear_system(G_B_I0: np.ndarray, c0: float, c1: float) -> control.StateSpac
 
 def error_rhs(x: np.ndarray, G_B_I0: np.ndarray, c0: float, c1: float, I_R_d: np.ndarray | None = None) -> np.ndarray:
     """d/dt (φ, h̃, h̃̇) of the NONLINEAR reduced loop (17)+(18) at hover (constant R_d), computed
-    by ``ReducedLoop.evaluate`` (which calls controller.laws.attitude_error and lemma1_law)."""
+    by ``ReducedLoop.evaluate`` (which calls controller.algebra.attitude_error and lemma1_law)."""
     I_R_d = np.eye(3) if I_R_d is None else np.asarray(I_R_d, dtype=float)
     case = ReducedCase(G_B_I0=G_B_I0, c0=c0, c1=c1, reference="constant", R_d0=I_R_d)
     loop = ReducedLoop(case)
@@ -187,7 +188,7 @@ def axis_polynomial(p: float, c0: float, c1: float) -> np.ndarray:
     return np.array([1.0, 1.0 + c0 * p, (c1 + 1.0) * p, c0 * p * p])
 
 
-def analyse(G_B_I0: np.ndarray | None = None, c0_grid=GRID, c1_grid=GRID) -> dict:
+def analyse(G_B_I0: np.ndarray | None = None, c0_grid: Sequence[float] = GRID, c1_grid: Sequence[float] = GRID) -> dict:
     """Modes over the c0 × c1 grid and along the paper's remark c1 = 2√c0 and along c1 = c0;
     JSON-able. ``G_B_I0`` defaults to the robot's at home."""
     I0 = robot_inertia() if G_B_I0 is None else np.asarray(G_B_I0, dtype=float)

@@ -6,7 +6,7 @@ state (I_R_B, ^{G[B]}h_ω, ^{G[B]}ḣ_ω) and, with (15) holding, ^Bω_B = I_0�
     (17a) İ_R_B = I_R_B S(^Bω_B),   (17b) ^{G[B]}ḣ_ω = I_0 ^Bω̇_B,   (17c) ^{G[B]}ḧ_ω = ḧ*,
 
 with ḧ* the law (18a). Everything Lemma 1 is about (h̃, h̃̇, skv, skv̇, ḧ*, V, V̇) is computed by the
-SHIPPED pure functions of ``controller.laws`` (``attitude_error``, ``lemma1_law``, ``lyapunov``):
+SHIPPED pure functions of ``controller.algebra`` (``attitude_error``, ``lemma1_law``, ``lyapunov``):
 this module integrates them, it does not re-implement them.
 
 Integration (scipy ``solve_ivp``, DOP853, rtol = atol = 1e-10 by default). The rotation is carried
@@ -24,24 +24,29 @@ its start-up ramp; the ODE is integrated piecewise between breakpoints so that n
 straddles one.
 
 Random cases are drawn in :mod:`verification.lemma1.cases`, the requirements that use this model
-are in :mod:`verification.lemma1.checks`.
+are in :mod:`verification.lemma1.checks` and :mod:`verification.lemma1.eq18a`.
 
-Units: SI; ^{G[B]}h_ω [kg m²/s], ḣ [N m], ḧ [N m/s], ω [rad/s]; V as in ``controller.laws``.
+Units: SI; ^{G[B]}h_ω [kg m²/s], ḣ [N m], ḧ [N m/s], ω [rad/s]; V as in ``controller.algebra``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
+from controller.algebra import AttitudeError, Lyapunov, attitude_error, lemma1_law, lyapunov
 from controller.frames import R_to_quat_xyzw, quat_rate, quat_xyzw_to_R, rotation_error_angle
-from controller.laws import AttitudeError, Lyapunov, attitude_error, lemma1_law, lyapunov
 from controller.references import make_reference
+
+if TYPE_CHECKING:
+    from controller.model import RobotModel
+    from reports.trace import Trace
 
 #: default integration tolerances (DOP853). L1-REDUCED uses these: its dV/dt comparison is the
 #: only part that depends on the integration accuracy (measured relative error ~1e-8 at 1e-10,
@@ -53,6 +58,8 @@ LOCAL_TOL = 1e-8
 FD_STEP = 2e-4
 #: the desired attitudes of a case: Task 1's R_d(t) or a constant R_d
 REFERENCES = ("task1", "constant")
+#: ^{G[B]}I(t) for the c1 term of (18a): t [s] -> (3, 3) [kg m²] (an InertiaDrift, an InertiaPath)
+Inertia = Callable[[float], np.ndarray]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -86,7 +93,7 @@ class Task1Attitude:
     """R_d(t) of Task 1 (paper Sec. IV C: yaw spin 1 rad/s, roll and pitch 15° at 0.25 Hz), from
     ``controller.references`` (its ω_d, ω̇_d, ω̈_d are analytic). Breakpoints as the reference's."""
 
-    def __init__(self, rpy0=(0.0, 0.0, 0.0)):
+    def __init__(self, rpy0: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0)):
         self._ref = make_reference("task1", None, np.asarray(rpy0, dtype=float))
         self.breakpoints = tuple(self._ref.breakpoints)
 
@@ -154,7 +161,7 @@ class InertiaPath:
         return 0.5 * (M + M.T)
 
 
-def inertia_path_from_trace(trace, model) -> InertiaPath:
+def inertia_path_from_trace(trace: Trace, model: RobotModel) -> InertiaPath:
     """^{G[B]}I(s(t)) along a closed-loop Trace (rows ``t``, ``s``): it depends on s only (eq. 14),
     so it is evaluated with I_R_B = 1 by the controller's RobotModel."""
     t = np.asarray(trace["t"], dtype=float)
@@ -241,7 +248,8 @@ class ReducedCase:
 
     @classmethod
     def from_dict(cls, d: dict) -> ReducedCase:
-        return cls(**{k: (np.array(v) if isinstance(v, list) else v) for k, v in d.items()})
+        kw: dict[str, Any] = {k: (np.array(v) if isinstance(v, list) else v) for k, v in d.items()}
+        return cls(**kw)
 
 
 @dataclass
@@ -249,7 +257,7 @@ class ReducedRun:
     """Samples of a simulated case (rows at times ``t``) and the dense solution.
 
     t [s]; rot_error [rad] (geodesic angle of R_dᵀR); V, V1, V2, V3, Vdot (22 along the flow),
-    Vdot_closed (23) (``controller.laws.lyapunov``); quat_norm_drift = max ||q| − 1|;
+    Vdot_closed (23) (``controller.algebra.lyapunov``); quat_norm_drift = max ||q| − 1|;
     nfev: RHS evaluations; status: solve_ivp status per segment (0 = success)."""
 
     case: ReducedCase
@@ -265,7 +273,7 @@ class ReducedRun:
     quat_norm_drift: float
     nfev: int
     segments: list = field(repr=False, default_factory=list)
-    loop: ReducedLoop = field(repr=False, default=None)
+    loop: ReducedLoop | None = field(repr=False, default=None)  # set by simulate
 
     def state_at(self, t: float) -> np.ndarray:
         """Dense-output state y(t) of the segment containing t."""
@@ -284,17 +292,18 @@ class ReducedRun:
 class ReducedLoop:
     """The closed reduced loop (17)+(18) of one case: y = (q (4), ^{G[B]}h_ω (3), ^{G[B]}ḣ_ω (3))."""
 
-    def __init__(self, case: ReducedCase, inertia=None):
+    def __init__(self, case: ReducedCase, inertia: Inertia | None = None):
         """``inertia``: a callable t -> ^{G[B]}I(t) for the c1 term of (18a) (overrides the case's
         InertiaDrift), e.g. an :class:`InertiaPath`."""
         self.case = case
         self.I0 = case.G_B_I0
         self.I0_inv = np.linalg.inv(self.I0)
+        self.desired: Task1Attitude | ConstantAttitude
         if case.reference == "task1":
             self.desired = Task1Attitude()
         else:
             self.desired = ConstantAttitude(case.R_d0)
-        self.inertia = (InertiaDrift(self.I0, case.drift_D, case.drift_ratio, case.drift_period)
+        self.inertia: Inertia | None = (InertiaDrift(self.I0, case.drift_D, case.drift_ratio, case.drift_period)
                         if case.drift_ratio > 0 else None) if inertia is None else inertia
 
     def initial_state(self) -> np.ndarray:
@@ -325,7 +334,7 @@ class ReducedLoop:
         return self.evaluate(t, y)[0]
 
     def lyapunov_at(self, t: float, y: np.ndarray) -> tuple[Lyapunov, float, AttitudeError]:
-        """Lemma 1's V, V̇ (22) along the flow, V̇ (23) (``controller.laws.lyapunov``) at (t, y),
+        """Lemma 1's V, V̇ (22) along the flow, V̇ (23) (``controller.algebra.lyapunov``) at (t, y),
         and the sum of the absolute values of the three terms of (22) (its rounding scale)."""
         _, err, d, omega, hdd = self.evaluate(t, y)
         omega_tilde = omega - d.d_omega_d
@@ -349,7 +358,7 @@ class ReducedLoop:
 
 
 def simulate(case: ReducedCase, t_final: float, sample_dt: float = 0.01, rtol: float = RTOL,
-             atol: float = ATOL, inertia=None) -> ReducedRun:
+             atol: float = ATOL, inertia: Inertia | None = None) -> ReducedRun:
     """Integrate the reduced loop over [0, t_final] (DOP853, piecewise between the reference's
     breakpoints) and sample every ``sample_dt`` seconds (plus t_final). ``inertia``: see ReducedLoop."""
     if not (t_final > 0 and sample_dt > 0):
@@ -385,19 +394,22 @@ def numerical_dVdt(run: ReducedRun, h: float = FD_STEP) -> tuple[np.ndarray, np.
     """dV/dt at the sample times by the 5-point central difference of V along the dense output,
     (V(t−2h) − 8V(t−h) + 8V(t+h) − V(t+2h)) / 12h, all stencil points inside the segment of t
     (no step across a breakpoint). Returns (mask of samples where it was computed, dV/dt)."""
+    loop = run.loop
+    if loop is None:
+        raise ValueError("numerical_dVdt: the run has no ReducedLoop; expected a run made by simulate")
     out = np.full(run.t.size, np.nan)
     ok = np.zeros(run.t.size, dtype=bool)
     for i, t in enumerate(run.t):
         t0, t1 = run.segment_of(float(t))
         if t - 2 * h < t0 or t + 2 * h > t1:
             continue
-        Vs = [run.loop.V_at(t + k * h, run.state_at(t + k * h)) for k in (-2, -1, 1, 2)]
+        Vs = [loop.V_at(t + k * h, run.state_at(t + k * h)) for k in (-2, -1, 1, 2)]
         out[i] = (Vs[0] - 8.0 * Vs[1] + 8.0 * Vs[2] - Vs[3]) / (12.0 * h)
         ok[i] = True
     return ok, out
 
 
-def replace_case(case: ReducedCase, **kw) -> ReducedCase:
+def replace_case(case: ReducedCase, **kw: Any) -> ReducedCase:
     """A copy of ``case`` with some fields replaced."""
     d = {k: getattr(case, k) for k in case.to_dict()}
     d.update(kw)

@@ -37,11 +37,15 @@ non-finite values, the momentum-based controller (no V).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from controller.paper import MANOEUVRE_DURATION
 from controller.references import MANOEUVRE_START, RAMP_DURATION
+
+if TYPE_CHECKING:
+    from reports.trace import Trace
 
 EPS = float(np.finfo(float).eps)
 #: rounding allowance of a difference of two V values, in ulps of their magnitudes
@@ -85,11 +89,11 @@ class L1Steps:
         return self.checked & (self.dV > self.allowance)
 
 
-def missing_rows(trace) -> list[str]:
+def missing_rows(trace: Trace) -> list[str]:
     return [r for r in ROWS if r not in trace.rows]
 
 
-def lemma1_steps(trace) -> L1Steps:
+def lemma1_steps(trace: Trace) -> L1Steps:
     """The per-step quantities of the module docstring. Raises ValueError naming the missing
     Trace rows (a Trace of an older jetcub or of a controller without Lemma 1's diagnostics)."""
     missing = missing_rows(trace)
@@ -133,7 +137,7 @@ def lemma1_steps(trace) -> L1Steps:
     return L1Steps(t[k1], dV, jump[k0], allowance, predicted, checked, checked & (predicted < 0), not_checked)
 
 
-def assumptions_hold(trace) -> np.ndarray:
+def assumptions_hold(trace: Trace) -> np.ndarray:
     """Per Trace row: the hold that starts at this row is informative (Lemma 1's premises hold
     well enough that it predicts a decrease); False at the last row and where not measurable."""
     out = np.zeros(len(trace["t"]), dtype=bool)
@@ -143,7 +147,7 @@ def assumptions_hold(trace) -> np.ndarray:
     return out
 
 
-def annotate(trace):
+def annotate(trace: Trace) -> Trace:
     """Add the row ``assumptions_hold`` (:func:`assumptions_hold`) the report shades and the MCAP
     carries; returns the trace."""
     if len(trace.rows.get("t", [])):
@@ -160,7 +164,7 @@ def phase_of(scenario: str, t: np.ndarray) -> np.ndarray:
     return out
 
 
-def summary(trace) -> dict:
+def summary(trace: Trace) -> dict[str, Any]:
     """JSON-able per-run summary: steps, checked, informative (coverage), violations, worst excess,
     jumps, per phase."""
     s = lemma1_steps(trace)
@@ -193,7 +197,7 @@ def summary(trace) -> dict:
     }
 
 
-def first_violations(trace, limit: int = 50) -> list[tuple]:
+def first_violations(trace: Trace, limit: int = 50) -> list[tuple[float, float, float]]:
     """(t_{k+1} [s], ΔV, allowance) of the first ``limit`` violated steps."""
     s = lemma1_steps(trace)
     idx = np.flatnonzero(s.violated)[:limit]

@@ -12,38 +12,52 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from controller.frames import R_to_attitude, R_to_quat_xyzw, rotation_error_angle
-from controller.laws import FlightController, Measurement, RefPoint
+from controller.laws import FlightController
 from controller.model import RobotModel
 from controller.params import ControllerParams
 from controller.posture import PostureSchedule
+from controller.signals import Measurement, RefPoint
 from plant.dart_plant import JetPlant, PlantConfig, PlantDiverged
 from plant.sensors import Interface, InterfaceConfig
 from reports.atomic import atomic_write_text
 from reports.trace import Trace
 from verification.robot.trim import trim_posture
 
+if TYPE_CHECKING:
+    from controller.laws import Diagnostics
+    from controller.references import Reference, RefSample
+    from plant.dart_plant import PlantState
+    from verification.loops.cosim import PlantFmu
+
+#: a URDF file
+UrdfPath = str | Path
+#: what ``stop`` returns after every recorded row: a reason to end the run, or None
+StopRule = Callable[[Trace], object]
+
 #: thrust-only trim residual |A T − m g e3| [N, N m] above which the start posture is trimmed too
 START_TRIM_TOL = 1e-3
 
 
-def to_refpoint(sample, s_r=None) -> RefPoint:
+def to_refpoint(sample: RefSample, s_r: np.ndarray | tuple[np.ndarray, ...] | None = None) -> RefPoint:
     """A reference sample (controller.references.RefSample) as the control law reads it; ``s_r``:
     None, a posture [rad], or the tuple (s_r, ds_r/dt, d²s_r/dt², d³s_r/dt³) of
     :meth:`controller.posture.PostureSchedule.jets`."""
     if s_r is None or np.ndim(s_r[0]) == 0:
         return RefPoint(sample.I_p_G, sample.I_v_G, sample.I_a_G, sample.I_j_G, sample.I_R_d,
-                        sample.d_omega_d, sample.d_omega_d_dot, sample.d_omega_d_ddot, s_r)
+                        sample.d_omega_d, sample.d_omega_d_dot, sample.d_omega_d_ddot, cast("np.ndarray | None", s_r))
     return RefPoint(sample.I_p_G, sample.I_v_G, sample.I_a_G, sample.I_j_G, sample.I_R_d,
                     sample.d_omega_d, sample.d_omega_d_dot, sample.d_omega_d_ddot, *s_r)
 
 
-def scheduled_s_r(schedule, reference, t: float):
+def scheduled_s_r(schedule: PostureSchedule | None, reference: Reference, t: float) -> tuple[np.ndarray, ...] | None:
     """The RefPoint s_r argument at scenario time t: None without a schedule, else the jets."""
     if schedule is None:
         return None
@@ -66,7 +80,7 @@ def _start_trim(plant, model, ref0, init, I_R_B0, s0):
     return trim, start
 
 
-def start_posture(urdf, model: RobotModel, I_R_B: np.ndarray) -> np.ndarray:
+def start_posture(urdf: UrdfPath, model: RobotModel, I_R_B: np.ndarray) -> np.ndarray:
     """A posture that hovers at base attitude I_R_B (:func:`trim_posture`), cached on disk next to
     the URDF (the search takes seconds; the file name carries the URDF's content hash)."""
     key = hashlib.sha256(np.round(np.asarray(I_R_B, dtype=float), 12).tobytes()).hexdigest()[:16]
@@ -97,9 +111,10 @@ class LoopSetup:
     trace: Trace
 
 
-def loop_setup(urdf, reference, params: ControllerParams, duration: float, plant_config: PlantConfig | None = None,
-               initial: dict | None = None, record_links: bool = True, posture_schedule: bool = True,
-               controller_urdf=None) -> LoopSetup:
+def loop_setup(urdf: UrdfPath, reference: Reference, params: ControllerParams, duration: float,
+               plant_config: PlantConfig | None = None, initial: dict[str, Any] | None = None,
+               record_links: bool = True, posture_schedule: bool = True,
+               controller_urdf: UrdfPath | None = None) -> LoopSetup:
     """The start of :func:`run_closed_loop` (same arguments): plant, start state, params, Trace meta.
     ``controller_urdf``: the robot the controller's model is built from (default ``urdf``, the
     plant's): a different one models a controller whose model is wrong."""
@@ -154,13 +169,15 @@ def loop_setup(urdf, reference, params: ControllerParams, duration: float, plant
                      int(round(duration / params.period)), trace)
 
 
-def record_row(trace: Trace, t: float, plant, ps, sample, u1, u2, d, record_links: bool) -> None:
+def record_row(trace: Trace, t: float, plant: JetPlant | PlantFmu, ps: PlantState, sample: RefSample | Any,
+               u1: np.ndarray, u2: np.ndarray, d: Diagnostics | Any, record_links: bool) -> None:
     """Append control step k's row: plant state ``ps`` at t, the DART quantities of ``plant``
     (com, com_velocity; with ``record_links`` the 3D-view rows: jet frames and every link's pose; the
     jet frames also when the plant outputs them at no cost, ``plant.jet_frames_free``),
     reference ``sample``, inputs, diagnostics ``d``. The CoM error is the plant's (DART's CoM minus
     the reference), never the controller's own belief (row com_error_controller)."""
     if record_links:
+        assert isinstance(plant, JetPlant), "link poses need the in-process plant"
         X = plant.link_transforms()
         trace.append(link_p=X[:, :3, 3], link_q=np.array([R_to_quat_xyzw(x[:3, :3]) for x in X]))
     if record_links or getattr(plant, "jet_frames_free", False):
@@ -205,28 +222,30 @@ def finish_trace(trace: Trace) -> Trace:
 _PLANT_SETTINGS = ("dt", "joint_mode", "K_P_s", "K_I_s")
 
 
-def loop_imperfections(urdf, plant_config: PlantConfig | None = None, interface: InterfaceConfig | None = None,
-                       controller_urdf=None) -> dict | None:
+def loop_imperfections(urdf: UrdfPath, plant_config: PlantConfig | None = None,
+                       interface: InterfaceConfig | None = None,
+                       controller_urdf: UrdfPath | None = None) -> dict[str, Any] | None:
     """What makes a loop imperfect, JSON-able (Trace meta['imperfections']), or None for the perfect
     loop: ``plant`` the PlantConfig fields that differ from their defaults (but dt, joint_mode and the
     eq. (9) gains), ``interface`` the InterfaceConfig fields that differ from theirs, ``plant_urdf`` /
     ``controller_urdf`` the file names when the controller's model is not the plant's robot."""
-    out = {}
+    out: dict[str, Any] = {}
     cfg = plant_config or PlantConfig()
     if cfg.jet_imperfect or cfg.fault_joint:
         default = PlantConfig()
         out["plant"] = {f: getattr(cfg, f) for f in cfg.__dataclass_fields__
                         if f not in _PLANT_SETTINGS and getattr(cfg, f) != getattr(default, f)}
     if interface is not None and not interface.perfect:
-        default = InterfaceConfig()
+        default_interface = InterfaceConfig()
         out["interface"] = {f: getattr(interface, f) for f in interface.__dataclass_fields__
-                            if getattr(interface, f) != getattr(default, f)}
+                            if getattr(interface, f) != getattr(default_interface, f)}
     if controller_urdf is not None and Path(controller_urdf) != Path(urdf):
         out.update(plant_urdf=Path(urdf).name, controller_urdf=Path(controller_urdf).name)
     return out or None
 
 
-def record_imperfect_row(trace: Trace, plant, seen, applied) -> None:
+def record_imperfect_row(trace: Trace, plant: JetPlant | PlantFmu, seen: PlantState,
+                         applied: tuple[np.ndarray, np.ndarray]) -> None:
     """The rows of an imperfect loop (:func:`loop_imperfections` not None), at control step k:
     T_cmd [N] the commanded thrusts (the plant's integral of u1; T is the actual thrust), T_lo, T_hi
     [N] the bounds of the actual thrust in force at t_k (``plant.thrust_bounds()``: reduced after a
@@ -242,9 +261,10 @@ def record_imperfect_row(trace: Trace, plant, seen, applied) -> None:
                  meas_t=float(seen.t), meas_I_p_B=np.array(seen.I_p_B), meas_I_R_B=np.array(seen.I_R_B))
 
 
-def run_closed_loop(urdf, reference, params: ControllerParams, duration: float, plant_config: PlantConfig | None = None,
-                    initial: dict | None = None, record_links: bool = True, posture_schedule: bool = True,
-                    controller_urdf=None, interface: InterfaceConfig | None = None, stop=None) -> Trace:
+def run_closed_loop(urdf: UrdfPath, reference: Reference, params: ControllerParams, duration: float,
+                    plant_config: PlantConfig | None = None, initial: dict[str, Any] | None = None,
+                    record_links: bool = True, posture_schedule: bool = True, controller_urdf: UrdfPath | None = None,
+                    interface: InterfaceConfig | None = None, stop: StopRule | None = None) -> Trace:
     """Fly ``reference`` (object with ``sample(t)``) for ``duration`` seconds.
 
     ``initial`` overrides the plant's initial state (keys of JetPlant.reset; ``T`` replaces the trim

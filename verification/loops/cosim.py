@@ -32,6 +32,8 @@ Trace row k holds the plant state at t_k, the command the plant received over [t
 diagnostics of the controller's step k; its reference columns are the controller FMU's ref_*
 outputs (the reference its step k used). meta['coupling'] names the scheme.
 
+The FMU instances (fmpy's FMU2Slave, the FMI calls, FmuError) are :mod:`verification.loops.fmu_instance`.
+
 Orientation: the master feeds the controller's I_R_B (matrix) input by default, which makes the
 Gauss-Seidel run bit-identical to run_closed_loop; ``orientation_input="quaternion"`` feeds
 I_q_B instead (a 1e-16 rounding of I_R_B per step, which the loop amplifies).
@@ -39,203 +41,42 @@ I_q_B instead (a 1e-16 rounding of I_R_B per step, which the loop amplifies).
 
 from __future__ import annotations
 
-import shutil
-import tempfile
-from dataclasses import dataclass
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from controller.frames import R_to_quat_xyzw
-from controller.laws import Diagnostics
 from controller.params import ControllerParams
-from fmus.controller_fmu import DIAGNOSTICS, diagnostic_labels, parameter_values
-from plant.dart_plant import PlantConfig, PlantDiverged, PlantState
-from plant.sensors import Interface
+from controller.signals import Diagnostics
+from fmus.controller_interface import DIAGNOSTICS, diagnostic_labels, parameter_values
+from plant.dart_plant import JetPlant, PlantConfig, PlantDiverged, PlantState
+from plant.sensors import Interface, InterfaceConfig
 from reports.trace import Trace
 from verification.loops.closed_loop import (
+    UrdfPath,
     finish_trace,
     loop_imperfections,
     loop_setup,
     record_imperfect_row,
     record_row,
 )
+from verification.loops.fmu_instance import MAT3, QUAT, XYZ, FmuError, FmuInstance, var_names
+
+if TYPE_CHECKING:
+    from controller.model import RobotModel
+    from controller.references import Reference
 
 COUPLINGS = ("gauss-seidel", "jacobi")
-STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
 
-class FmuError(RuntimeError):
-    """An FMI call returned a status >= fmi2Discard; the message holds what the FMU logged."""
-
-    def __init__(self, message: str, status: int | None = None):
-        super().__init__(message)
-        self.status = status
-
-
-@dataclass(frozen=True)
-class _Vars:
-    """Value references of a list of variables of one type, with a reusable ctypes buffer and a
-    numpy view of it."""
-
-    kind: str
-    vr: object
-    buf: object
-    n: int
-    view: np.ndarray
-
-
-class FmuInstance:
-    """One FMU instance through fmpy's FMU2Slave: extracted to its own temporary directory,
-    FMU log messages collected in ``messages`` (and put into every FmuError)."""
-
-    def __init__(self, fmu_path, instance_name: str = "instance"):
-        from fmpy import calloc, extract, free, read_model_description
-        from fmpy.fmi2 import (
-            FMU2Slave,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-        )
-
-        self.path = Path(fmu_path)
-        if not self.path.is_file():
-            raise ValueError(f"FMU '{self.path}' does not exist; expected a file built by fmus.build.build_all")
-        self.md = read_model_description(str(self.path))
-        self.variables = {v.name: v for v in self.md.modelVariables}
-        self.messages: list[tuple[str, str]] = []
-        self._dir = tempfile.mkdtemp(prefix=f"jetcub_{self.md.coSimulation.modelIdentifier}_")
-        self.fmu = None
-        try:
-            extract(str(self.path), self._dir)
-            self._logger = fmi2CallbackLoggerTYPE(self._on_log)
-            self._callbacks = fmi2CallbackFunctions()
-            self._callbacks.logger = self._logger
-            self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            # no fmpy.logging.addLoggerProxy: it keeps ONE logger per process (the last registered)
-            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
-                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name)
-            self._call("fmi2Instantiate", self.fmu.instantiate, callbacks=self._callbacks)
-        except BaseException:
-            self.close()
-            raise
-
-    def _on_log(self, env, instance, status, category, message) -> None:
-        # jetcub's FMUs log printf formats without arguments ('%' doubled, FMI 2.0 §2.1.5)
-        self.messages.append((STATUS[status] if 0 <= status < len(STATUS) else str(status),
-                              message.decode("utf-8", "replace").replace("%%", "%")))
-
-    def _call(self, what: str, fn, *args, **kwargs):
-        n0 = len(self.messages)
-        try:
-            return fn(*args, **kwargs)
-        except Exception as exc:  # fmpy raises FMICallException (or Exception) on status > fmi2Warning
-            logged = "; ".join(f"[{s}] {m}" for s, m in self.messages[n0:]) or "(nothing logged)"
-            raise FmuError(f"{self.path.name}: {what} failed ({exc}): {logged}", getattr(exc, "status", None)) from None
-
-    def vars(self, names) -> _Vars:
-        """A reusable handle on the variables ``names`` (all of one type)."""
-        from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2ValueReference
-
-        missing = [n for n in names if n not in self.variables]
-        if missing:
-            raise ValueError(f"{self.path.name} has no variables {missing}")
-        kinds = {self.variables[n].type for n in names}
-        if len(kinds) != 1:
-            raise ValueError(f"variables {list(names)} have several types {sorted(kinds)}")
-        kind = kinds.pop()
-        ctype = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}[kind]
-        n = len(names)
-        buf = (ctype * n)()
-        return _Vars(kind, (fmi2ValueReference * n)(*[self.variables[x].valueReference for x in names]), buf, n,
-                     np.frombuffer(buf, dtype=np.float64 if kind == "Real" else np.intc))
-
-    def get(self, v: _Vars) -> np.ndarray:
-        fn = getattr(self.fmu, f"fmi2Get{v.kind}")
-        self._call(f"fmi2Get{v.kind}", fn, self.fmu.component, v.vr, v.n, v.buf)
-        return v.view.astype(float if v.kind == "Real" else int)
-
-    def put(self, v: _Vars, values) -> None:
-        v.view[:] = values
-        fn = getattr(self.fmu, f"fmi2Set{v.kind}")
-        self._call(f"fmi2Set{v.kind}", fn, self.fmu.component, v.vr, v.n, v.buf)
-
-    def set_values(self, values: dict) -> None:
-        """Set variables by name (any type; strings too)."""
-        for name, value in values.items():
-            var = self.variables.get(name)
-            if var is None:
-                raise ValueError(f"{self.path.name} has no variable '{name}'")
-            fn = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "Boolean": self.fmu.setBoolean,
-                  "String": self.fmu.setString}[var.type]
-            self._call(f"fmi2Set{var.type}({name} = {value!r})", fn, [var.valueReference], [value])
-
-    def get_value(self, name: str):
-        var = self.variables[name]
-        fn = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean,
-              "String": self.fmu.getString}[var.type]
-        value = self._call(f"fmi2Get{var.type}({name})", fn, [var.valueReference])[0]
-        return value.decode("utf-8") if isinstance(value, bytes) else value
-
-    def initialize(self, values: dict | None = None, start_time: float = 0.0) -> None:
-        """fmi2SetupExperiment, the start values (parameters), fmi2Enter/ExitInitializationMode."""
-        self._call("fmi2SetupExperiment", self.fmu.setupExperiment, startTime=start_time)
-        if values:
-            self.set_values(values)
-        self._call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
-        self._call("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
-
-    def do_step(self, t: float, h: float) -> None:
-        self._call(f"fmi2DoStep({t!r}, {h!r})", self.fmu.doStep, t, h)
-
-    # FMU state (FMI 2.0 §2.1.8)
-    def get_state(self):
-        return self._call("fmi2GetFMUstate", self.fmu.getFMUstate)
-
-    def set_state(self, state) -> None:
-        self._call("fmi2SetFMUstate", self.fmu.setFMUstate, state)
-
-    def free_state(self, state) -> None:
-        self._call("fmi2FreeFMUstate", self.fmu.freeFMUstate, state)
-
-    def serialize(self, state) -> bytes:
-        return bytes(self._call("fmi2SerializeFMUstate", self.fmu.serializeFMUstate, state))
-
-    def deserialize(self, data: bytes):
-        return self._call("fmi2DeSerializeFMUstate", self.fmu.deSerializeFMUstate, data)
-
-    def close(self) -> None:
-        """fmi2Terminate (if possible), fmi2FreeInstance, remove the extracted files."""
-        if self.fmu is not None and getattr(self.fmu, "component", None) is not None:
-            try:
-                self.fmu.terminate()
-            except Exception:  # noqa: BLE001 - freeing is what matters
-                pass
-            self.fmu.freeInstance()
-            self.fmu = None
-        shutil.rmtree(self._dir, ignore_errors=True)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
-def var_names(prefix: str, labels) -> list[str]:
-    """FMU variable names f"{prefix}_{label}" (the naming of fmus.fmi_layer.Group)."""
-    return [f"{prefix}_{x}" for x in labels]
-
-
-XYZ, QUAT = ("x", "y", "z"), ("x", "y", "z", "w")
-MAT3 = tuple(f"{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3))
-
-
-def controller_parameters(model, params: ControllerParams, reference, orientation_input: str = "matrix",
-                          posture_schedule: bool = False) -> dict:
+def controller_parameters(model: RobotModel, params: ControllerParams, reference: Reference,
+                          orientation_input: str = "matrix", posture_schedule: bool = False) -> dict[str, Any]:
     """The controller FMU's parameter values {name: value} for a FlightController(model, params)
     flying ``reference`` (a controller.references.Reference: name, I_p_G0, rpy0)."""
 
@@ -247,12 +88,55 @@ def controller_parameters(model, params: ControllerParams, reference, orientatio
     return values
 
 
+#: a DIAGNOSTICS entry with its labels resolved: (Diagnostics field, FMU variable prefix, labels, FMI type)
+_DiagEntry = tuple[str, str, tuple[str, ...], str]
+
+
+@dataclass
+class _DiagnosticsLayout:
+    """How to read each Diagnostics field from the controller FMU's outputs (one fmi2Get* per type):
+    the output names per FMI type; Real scalars (field, position), Real arrays (field, slice, 2-D
+    shape or None), Integer and Boolean scalars (field, position). A field is its position in
+    Diagnostics (positional construction); ``text_field`` (qp_status_text) is no output."""
+
+    names: dict[str, list[str]]
+    real_scalars: list[tuple[int, int]] = field(default_factory=list)
+    real_arrays: list[tuple[int, slice, tuple[int, int] | None]] = field(default_factory=list)
+    int_fields: list[tuple[int, int]] = field(default_factory=list)
+    bool_fields: list[tuple[int, int]] = field(default_factory=list)
+    n_fields: int = 0
+    text_field: int = 0
+
+
+def _diagnostics_layout(joint_names: Sequence[str], jet_names: Sequence[str], n_real_before: int) -> _DiagnosticsLayout:
+    """The layout of the diagnostics outputs: one output group per Diagnostics field
+    (fmus.controller_interface.DIAGNOSTICS), the Real ones after ``n_real_before`` Real outputs (u1, u2)."""
+    diag: list[_DiagEntry] = [(f, prefix, diagnostic_labels(labels, joint_names, jet_names), t)
+                              for f, prefix, labels, t, *_ in DIAGNOSTICS]
+    by_type = {t: [e for e in diag if e[3] == t] for t in ("Real", "Integer", "Boolean")}
+    names = {t: [n for e in entries for n in (var_names(e[1], e[2]) if e[2] else [e[1]])]
+             for t, entries in by_type.items()}
+    order = {name: j for j, name in enumerate(Diagnostics.__dataclass_fields__)}
+    layout = _DiagnosticsLayout(names, n_fields=len(order), text_field=order["qp_status_text"])
+    scalars = {"Real": layout.real_scalars, "Integer": layout.int_fields, "Boolean": layout.bool_fields}
+    offsets = {"Real": n_real_before, "Integer": 0, "Boolean": 0}
+    for name, _, labels, t in diag:
+        n, i = max(len(labels), 1), offsets[t]
+        if t == "Real" and labels:
+            layout.real_arrays.append((order[name], slice(i, i + n), (3, 3) if name in ("G_B_I0", "G_B_I") else None))
+        else:
+            scalars[t].append((order[name], i))
+        offsets[t] += n
+    return layout
+
+
 class ControllerFmu(FmuInstance):
     """The controller FMU configured like a FlightController(model, params) on ``reference``;
     ``extra``: further parameter values (override)."""
 
-    def __init__(self, fmu_path, model, params: ControllerParams, reference, *, orientation_input: str = "matrix",
-                 posture_schedule: bool = False, instance_name: str = "controller", extra: dict | None = None):
+    def __init__(self, fmu_path: str | os.PathLike[str], model: RobotModel, params: ControllerParams,
+                 reference: Reference, *, orientation_input: str = "matrix", posture_schedule: bool = False,
+                 instance_name: str = "controller", extra: Mapping[str, Any] | None = None) -> None:
         super().__init__(fmu_path, instance_name)
         try:
             self.period = float(params.period)
@@ -265,40 +149,21 @@ class ControllerFmu(FmuInstance):
             self._in = self.vars(var_names("I_p_B", XYZ) + rotation + var_names("I_v_B", XYZ)
                                  + var_names("I_omega_B", XYZ) + var_names("s", J) + var_names("ds", J)
                                  + var_names("T", K))
-            # the diagnostics: one output group per Diagnostics field (fmus.controller_fmu.DIAGNOSTICS)
-            diag = [(f, prefix, diagnostic_labels(labels, J, K), t, *rest)
-                    for f, prefix, labels, t, *rest in DIAGNOSTICS]
-            self._diag = {t: [e for e in diag if e[3] == t] for t in ("Real", "Integer", "Boolean")}
-            names = {t: [n for e in entries for n in (var_names(e[1], e[2]) if e[2] else [e[1]])]
-                     for t, entries in self._diag.items()}
+            self.m, self.nu = len(K), len(K) + len(J)
+            layout = _diagnostics_layout(J, K, self.nu)
             ref = (var_names("ref_I_p_G", XYZ) + var_names("ref_I_v_G", XYZ) + var_names("ref_d_omega_d", XYZ)
                    + var_names("ref_I_R_d", MAT3) + var_names("ref_rpy", ("roll", "pitch", "yaw")))
-            self._out_real = self.vars(var_names("u1", K) + var_names("u2", J) + names["Real"] + ref)
-            self.reference_sample = None  # the reference the last step used (from the FMU's ref_* outputs)
-            self._out_int = self.vars(names["Integer"])
-            self._out_bool = self.vars(names["Boolean"])
-            self.m, self.nu = len(K), len(K) + len(J)
-            # how to read each Diagnostics field: Real scalars (field, position), Real arrays (field,
-            # slice, 2-D shape or None), Integer and Boolean scalars (field, position), from one fmi2Get* per type
-            self._real_scalars, self._real_arrays, self._int_fields, self._bool_fields = [], [], [], []
-            offsets = {"Real": self.nu, "Integer": 0, "Boolean": 0}
-            for field, _, labels, t, *_ in diag:
-                n, i = max(len(labels), 1), offsets[t]
-                if t == "Real" and labels:
-                    self._real_arrays.append((field, slice(i, i + n), (3, 3) if field in ("G_B_I0", "G_B_I") else None))
-                else:
-                    {"Real": self._real_scalars, "Integer": self._int_fields, "Boolean": self._bool_fields}[t].append(
-                        (field, i))
-                offsets[t] += n
-            # fields by their position in Diagnostics (positional construction); qp_status_text is no output
-            order = {name: j for j, name in enumerate(Diagnostics.__dataclass_fields__)}
-            self._diag_values = [None] * len(order)
-            self._diag_values[order["qp_status_text"]] = "(FMU)"
-            self._real_scalars = [(order[fl], i) for fl, i in self._real_scalars]
-            self._real_arrays = [(order[fl], sl, shape) for fl, sl, shape in self._real_arrays]
-            self._int_fields = [(order[fl], i) for fl, i in self._int_fields]
-            self._bool_fields = [(order[fl], i) for fl, i in self._bool_fields]
-            f = self.fmu
+            self._out_real = self.vars(var_names("u1", K) + var_names("u2", J) + layout.names["Real"] + ref)
+            #: the reference the last step used (from the FMU's ref_* outputs)
+            self.reference_sample: SimpleNamespace | None = None
+            self._out_int = self.vars(layout.names["Integer"])
+            self._out_bool = self.vars(layout.names["Boolean"])
+            self._real_scalars, self._real_arrays = layout.real_scalars, layout.real_arrays
+            self._int_fields, self._bool_fields = layout.int_fields, layout.bool_fields
+            # the Diagnostics arguments in field order, filled in place by each outputs()
+            self._diag_values: list[Any] = [None] * layout.n_fields
+            self._diag_values[layout.text_field] = "(FMU)"
+            f = self._slave()
             self._get_real = (f.fmi2GetReal, f.component, self._out_real.vr, self._out_real.n, self._out_real.buf)
             self._get_int = (f.fmi2GetInteger, f.component, self._out_int.vr, self._out_int.n, self._out_int.buf)
             self._get_bool = (f.fmi2GetBoolean, f.component, self._out_bool.vr, self._out_bool.n, self._out_bool.buf)
@@ -308,6 +173,7 @@ class ControllerFmu(FmuInstance):
             raise
 
     def set_inputs(self, ps: PlantState) -> None:
+        """The controller's inputs <- the plant state ``ps`` (I_R_B as a matrix or a quaternion)."""
         rotation = ps.I_R_B.ravel() if self.orientation == "matrix" else R_to_quat_xyzw(ps.I_R_B)
         np.concatenate((ps.I_p_B, rotation, ps.I_v_B, ps.I_omega_B, ps.s, ps.ds, ps.T), out=self._in.view)
         self._call("fmi2SetReal", *self._set_real)
@@ -346,8 +212,9 @@ class PlantFmu(FmuInstance):
 
     jet_frames_free = True  # the jet frames are FMU outputs read with the state anyway
 
-    def __init__(self, fmu_path, start: dict, config: PlantConfig, joint_names, jet_names,
-                 instance_name: str = "plant", bounds_plant=None):
+    def __init__(self, fmu_path: str | os.PathLike[str], start: dict[str, Any], config: PlantConfig,
+                 joint_names: Sequence[str], jet_names: Sequence[str], instance_name: str = "plant",
+                 bounds_plant: JetPlant | None = None) -> None:
         from fmus.plant_fmu import start_values
 
         super().__init__(fmu_path, instance_name)
@@ -393,15 +260,19 @@ class PlantFmu(FmuInstance):
         self.thrust_clip_count, self.joint_clip_count, self.rate_saturations = k[:m], k[m:m + n], int(k[-1])
 
     def state(self) -> PlantState:
+        """The plant state after the last step (as JetPlant.state)."""
         return self._state
 
     def com(self) -> np.ndarray:
+        """CoM position I_p_G [m] (FMU outputs I_p_G_*)."""
         return self._com
 
     def com_velocity(self) -> np.ndarray:
+        """CoM velocity I_v_G [m/s] (FMU outputs I_v_G_*)."""
         return self._com_v
 
     def jet_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """(jet positions (m, 3) [m], thrust axes (m, 3)) in I, as JetPlant.jet_frames."""
         return self._jet_p, self._jet_l
 
     @property
@@ -411,10 +282,12 @@ class PlantFmu(FmuInstance):
 
     @property
     def thrust_rate_limit_count(self) -> np.ndarray:
+        """Per jet: steps where the actual thrust's rate limit acted (cumulative)."""
         return self.get(self._actual_int)[:self.m]
 
     @property
     def thrust_bound_clip_count(self) -> np.ndarray:
+        """Per jet: steps where the actual thrust was clipped to its bounds (cumulative)."""
         return self.get(self._actual_int)[self.m:]
 
     def thrust_bounds(self, t: float | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -423,14 +296,14 @@ class PlantFmu(FmuInstance):
             raise ValueError("PlantFmu.thrust_bounds needs bounds_plant (a JetPlant with the same PlantConfig)")
         return self._bounds_plant.thrust_bounds(self.steps * self.config.dt if t is None else t)
 
-    def set_state(self, state, steps: int | None = None) -> None:
+    def set_state(self, state: Any, steps: int | None = None) -> None:
         """fmi2SetFMUstate, then re-read the outputs; ``steps``: physics steps at that state (for PlantState.t)."""
         super().set_state(state)
         if steps is not None:
             self.steps = steps
         self._read()
 
-    def advance(self, u1, u2, t: float, h: float, n_sub: int) -> None:
+    def advance(self, u1: ArrayLike, u2: ArrayLike, t: float, h: float, n_sub: int) -> None:
         """Inputs u1, u2; fmi2DoStep(t, h) = n_sub physics steps; read the new state."""
         self.put(self._in, np.concatenate([u1, u2]))
         self.do_step(t, h)
@@ -438,10 +311,13 @@ class PlantFmu(FmuInstance):
         self._read()
 
 
-def run_cosim(urdf, reference, params: ControllerParams, duration: float, plant_config: PlantConfig | None = None,
-              initial: dict | None = None, record_links: bool | None = None, posture_schedule: bool = True, *,
-              controller_fmu, plant_fmu=None, coupling: str = "gauss-seidel",
-              orientation_input: str = "matrix", controller_urdf=None, interface=None) -> Trace:
+def run_cosim(urdf: UrdfPath, reference: Reference, params: ControllerParams, duration: float,
+              plant_config: PlantConfig | None = None, initial: dict[str, Any] | None = None,
+              record_links: bool | None = None, posture_schedule: bool = True, *,
+              controller_fmu: str | os.PathLike[str], plant_fmu: str | os.PathLike[str] | None = None,
+              coupling: str = "gauss-seidel", orientation_input: str = "matrix",
+              controller_urdf: UrdfPath | None = None,
+              interface: InterfaceConfig | None = None) -> Trace:
     """Fly ``reference`` with the controller FMU (and the plant FMU if ``plant_fmu``) for
     ``duration`` s; arguments as :func:`verification.loops.closed_loop.run_closed_loop`. ``record_links``
     (default: True with the in-process plant) needs the in-process plant. ``interface``
@@ -468,8 +344,9 @@ def run_cosim(urdf, reference, params: ControllerParams, duration: float, plant_
     joints, jets = model.joint_names, [j.name for j in model.jets]
     with ControllerFmu(controller_fmu, model, setup.params, reference, orientation_input=orientation_input,
                        posture_schedule=setup.schedule is not None) as ctrl:
-        plant = setup.plant if plant_fmu is None else PlantFmu(plant_fmu, setup.start, setup.plant.config, joints, jets,
-                                                               bounds_plant=setup.plant)
+        fmu_plant = None if plant_fmu is None else PlantFmu(plant_fmu, setup.start, setup.plant.config, joints, jets,
+                                                            bounds_plant=setup.plant)
+        plant: JetPlant | PlantFmu = setup.plant if fmu_plant is None else fmu_plant
         try:
             held = ctrl.outputs()[:2]  # the controller's outputs before its first step (u = 0)
             for k in range(setup.n_steps + 1):
@@ -478,6 +355,7 @@ def run_cosim(urdf, reference, params: ControllerParams, duration: float, plant_
                 seen = ps if iface is None else iface.measure(ps)  # what the controller FMU is given at t_k
                 u1, u2, d = ctrl.step(t, seen)
                 sample = ctrl.reference_sample  # the reference the FMU used at t (the same function, exactly)
+                assert sample is not None  # set by every ControllerFmu.outputs
                 # ω̇_d is not an FMU output: the master's own copy of the (same, analytic) reference
                 sample.d_omega_d_dot = reference.sample(min(t, reference.duration)).d_omega_d_dot
                 applied = (u1, u2) if coupling == "gauss-seidel" else held
@@ -488,10 +366,10 @@ def run_cosim(urdf, reference, params: ControllerParams, duration: float, plant_
                     record_imperfect_row(trace, plant, seen, applied)
                 if k < setup.n_steps:
                     try:
-                        if plant_fmu is None:
-                            plant.advance(applied[0], applied[1], n_sub)
+                        if fmu_plant is None:
+                            setup.plant.advance(applied[0], applied[1], n_sub)
                         else:
-                            plant.advance(applied[0], applied[1], t, h, n_sub)
+                            fmu_plant.advance(applied[0], applied[1], t, h, n_sub)
                     except (PlantDiverged, FmuError) as exc:
                         if isinstance(exc, FmuError) and "plant diverged" not in str(exc):
                             raise
@@ -499,6 +377,6 @@ def run_cosim(urdf, reference, params: ControllerParams, duration: float, plant_
                         break
                 held = (u1, u2)
         finally:
-            if plant_fmu is not None:
-                plant.close()
+            if fmu_plant is not None:
+                fmu_plant.close()
     return finish_trace(trace)

@@ -29,7 +29,7 @@ one (and flies bit-identical to :func:`verification.loops.cosim.run_cosim` here)
   definitions. The plant rows, the CoM error (DART's CoM minus the suite's reference) and the
   reference rows (the suite's own reference, never the FMU's ref_* self-report); u1, u2; and the
   optional diagnostic rows only where the FMU has every output that fills them (the contract's
-  optional outputs, named as the shipped controller's: fmus.controller_fmu.DIAGNOSTICS, which
+  optional outputs, named as the shipped controller's: fmus.controller_interface.DIAGNOSTICS, which
   tests/fmus/test_fmu_interface.py keeps equal to verification.requirements.fmu_contract) — the
   others are absent, not NaN, and ``meta['absent_rows']`` maps each to the FMU outputs it lacks,
   so a check that reads one is ``n/a`` with the missing output named. (This floor reads the
@@ -41,25 +41,32 @@ one (and flies bit-identical to :func:`verification.loops.cosim.run_cosim` here)
 
 An FMU without the reference inputs that rejects the scenario it is given (fmi2Error at
 initialization or at the first step) raises :class:`ScenarioRejected` naming the scenario and
-what the FMU logged; any later FMI failure is an :class:`verification.loops.cosim.FmuError`.
+what the FMU logged; any later FMI failure is an :class:`verification.loops.fmu_instance.FmuError`.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
+from collections.abc import Mapping
 from pathlib import Path
 from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from controller.frames import R_to_quat_xyzw
-from controller.laws import Diagnostics
 from controller.params import ControllerParams
-from fmus.controller_fmu import DIAGNOSTICS, JETS, JOINTS, diagnostic_labels
+from controller.signals import Diagnostics
+from fmus.controller_interface import DIAGNOSTICS, JETS, JOINTS, diagnostic_labels
 from plant.dart_plant import PlantConfig, PlantDiverged, PlantState
 from reports.trace import Trace
-from verification.loops.closed_loop import finish_trace, loop_setup, record_row
-from verification.loops.cosim import MAT3, QUAT, XYZ, FmuError, FmuInstance, var_names
+from verification.loops.closed_loop import UrdfPath, finish_trace, loop_setup, record_row
+from verification.loops.fmu_instance import MAT3, QUAT, XYZ, FmuError, FmuInstance, var_names
+
+if TYPE_CHECKING:
+    from controller.model import RobotModel
+    from controller.references import Reference, RefSample
 
 ORIENTATIONS = ("auto", "quaternion", "matrix")
 #: the contract's communication step [s] (verification.requirements.fmu_contract.STEP_SIZE)
@@ -120,9 +127,9 @@ class ForeignController(FmuInstance):
     ``schedule``: value of ``posture_schedule``; ``parameters``: further contract parameters
     (gains) by name."""
 
-    def __init__(self, fmu_path, model, reference, s_r=None, schedule: bool = False, *,
-                 orientation_input: str = "auto", parameters: dict | None = None,
-                 instance_name: str = "controller"):
+    def __init__(self, fmu_path: str | os.PathLike[str], model: RobotModel, reference: Reference,
+                 s_r: np.ndarray | None = None, schedule: bool = False, *, orientation_input: str = "auto",
+                 parameters: Mapping[str, Any] | None = None, instance_name: str = "controller") -> None:
         if orientation_input not in ORIENTATIONS:
             raise ValueError(f"orientation_input = {orientation_input!r}; expected one of {', '.join(ORIENTATIONS)}")
         super().__init__(fmu_path, instance_name)
@@ -132,7 +139,8 @@ class ForeignController(FmuInstance):
             self.close()
             raise
 
-    def _configure(self, model, reference, s_r, schedule, orientation, extra) -> None:
+    def _configure(self, model: RobotModel, reference: Reference, s_r: np.ndarray | None, schedule: bool,
+                   orientation: str, extra: dict[str, Any]) -> None:
         V = self.variables
         J, K = list(model.joint_names), [j.name for j in model.jets]
         self.scenario = getattr(reference, "name", "?")
@@ -150,7 +158,7 @@ class ForeignController(FmuInstance):
         def param(name) -> bool:
             return name in V and V[name].causality == "parameter"
 
-        values: dict = {}
+        values: dict[str, Any] = {}
         if param("period"):
             values["period"] = PERIOD
         if matrix_ok:
@@ -184,13 +192,14 @@ class ForeignController(FmuInstance):
         names = (var_names("I_p_B", XYZ) + rotation + var_names("I_v_B", XYZ) + var_names("I_omega_B", XYZ)
                  + var_names("s", J) + var_names("ds", J) + var_names("T", K))
         if self.reference_inputs:
-            for prefix, labels, _ in REFERENCE_INPUTS:
-                names += var_names(prefix, labels)
+            for ref_prefix, ref_labels, _ in REFERENCE_INPUTS:
+                names += var_names(ref_prefix, ref_labels)
         self._in = self.vars(names)
         # outputs: the command, and each optional diagnostic block the FMU has (Real, Integer, Boolean)
         self.m, self.nu = len(K), len(K) + len(J)
-        order = {"Real": var_names("u1", K) + var_names("u2", J), "Integer": [], "Boolean": []}
-        self._fields = []  # (type, Diagnostics field, slice, shape or None, scalar)
+        order: dict[str, list[str]] = {"Real": var_names("u1", K) + var_names("u2", J), "Integer": [], "Boolean": []}
+        # (type, Diagnostics field, slice, shape or None, scalar)
+        self._fields: list[tuple[str, str, slice, tuple[int, int] | None, bool]] = []
         self.missing: dict[str, str] = {}  # Diagnostics field -> the output names it lacks
         for field, prefix, labels, kind, *_ in DIAGNOSTICS:
             ns = var_names(prefix, diagnostic_labels(labels, J, K)) if labels else [prefix]
@@ -204,7 +213,7 @@ class ForeignController(FmuInstance):
         self._out = {kind: self.vars(ns) if ns else None for kind, ns in order.items()}
         self._absent = {name: _Absent(name) for name in Diagnostics.__dataclass_fields__}
 
-    def meta(self) -> dict:
+    def meta(self) -> dict[str, Any]:
         """What the Trace meta records about the FMU (module docstring)."""
         v = self.values
         sha = hashlib.sha256(self.path.read_bytes()).hexdigest()
@@ -215,9 +224,9 @@ class ForeignController(FmuInstance):
                 **{k: (float(v[k]) if v.get(k) is not None else None) for k in ("c0", "c1", "c2", "u1_max", "u2_max")},
                 "joint_limit_margin": float(margin) if margin is not None else 0.0}
 
-    def step(self, t: float, ps: PlantState, sample) -> tuple[np.ndarray, np.ndarray, SimpleNamespace]:
+    def step(self, t: float, ps: PlantState, sample: RefSample) -> tuple[np.ndarray, np.ndarray, SimpleNamespace]:
         """Inputs <- the plant at t (and the reference ``sample``), fmi2DoStep(t, 0.01), the outputs:
-        (u1 [N/s], u2 [rad/s], the diagnostics as controller.laws.Diagnostics fields; a field the FMU
+        (u1 [N/s], u2 [rad/s], the diagnostics as controller.signals.Diagnostics fields; a field the FMU
         does not output holds a marker, and the rows record_row fills with it are dropped)."""
         parts = [ps.I_p_B, R_to_quat_xyzw(ps.I_R_B)] + ([ps.I_R_B.ravel()] if self.matrix else []) + \
             [ps.I_v_B, ps.I_omega_B, ps.s, ps.ds, ps.T]
@@ -233,9 +242,12 @@ class ForeignController(FmuInstance):
         self.steps += 1
         out = {kind: (self.get(v) if v is not None else None) for kind, v in self._out.items()}
         x = out["Real"]
+        assert x is not None  # u1, u2 are Real outputs
         d = SimpleNamespace(**self._absent)
         for kind, field, sl, shape, scalar in self._fields:
-            a = out[kind][sl]
+            block = out[kind]
+            assert block is not None  # a type with a field has outputs
+            a = block[sl]
             if scalar:
                 setattr(d, field, {"Real": float, "Integer": int, "Boolean": bool}[kind](a[0]))
             else:
@@ -243,9 +255,10 @@ class ForeignController(FmuInstance):
         return x[:self.m], x[self.m:self.nu], d
 
 
-def run_foreign(urdf, reference, duration: float, plant_config: PlantConfig | None = None, initial: dict | None = None,
-                record_links: bool = True, posture_schedule: bool = True, *, controller_fmu,
-                parameters: dict | None = None, orientation_input: str = "auto") -> Trace:
+def run_foreign(urdf: UrdfPath, reference: Reference, duration: float, plant_config: PlantConfig | None = None,
+                initial: dict[str, Any] | None = None, record_links: bool = True, posture_schedule: bool = True, *,
+                controller_fmu: str | os.PathLike[str], parameters: Mapping[str, Any] | None = None,
+                orientation_input: str = "auto") -> Trace:
     """Fly ``reference`` with the controller FMU ``controller_fmu`` for ``duration`` s against the
     in-process DART plant (module docstring); arguments as
     :func:`verification.loops.closed_loop.run_closed_loop`, ``parameters``: contract parameters to
@@ -255,7 +268,7 @@ def run_foreign(urdf, reference, duration: float, plant_config: PlantConfig | No
     model, trace, h, n_sub, plant = setup.model, setup.trace, setup.params.period, setup.n_sub, setup.plant
     with ForeignController(controller_fmu, model, reference, setup.params.s_r, setup.schedule is not None,
                            orientation_input=orientation_input, parameters=parameters) as ctrl:
-        absent = {}
+        absent: dict[str, str] = {}
         for k in range(setup.n_steps + 1):
             t = k * h
             ps = plant.state()
@@ -284,7 +297,7 @@ def run_foreign(urdf, reference, duration: float, plant_config: PlantConfig | No
     return trace
 
 
-def fmu_label(fmu_path) -> str:
+def fmu_label(fmu_path: str | os.PathLike[str]) -> str:
     """The name a controller FMU goes by in summaries: its modelName (the file name without one)."""
     from fmpy import read_model_description
 

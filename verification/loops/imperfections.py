@@ -38,6 +38,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # at import time no simulation package (module docstring)
+    from plant.dart_plant import PlantConfig
+    from plant.sensors import InterfaceConfig
 
 #: the jets the single-jet axes act on: tilt and offset on an arm jet (the arm jets saturate at
 #: 130 N in Tasks 1 and 3: the smallest headroom), the weak engine on a foot jet (peak 165 N of 220 N)
@@ -157,8 +162,8 @@ class LoopConfig:
 
     urdf: Path
     controller_urdf: Path | None
-    plant_config: object
-    interface: object
+    plant_config: PlantConfig
+    interface: InterfaceConfig | None
 
 
 def loop_config(imperfection: dict, seed: int = 0, joint_mode: str = "ideal") -> LoopConfig:

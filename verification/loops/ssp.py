@@ -24,8 +24,11 @@ fmpy master reproduces libcosim with ``run_cosim(..., plant_fmu=..., coupling="j
 
 from __future__ import annotations
 
+import os
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 from xml.etree.ElementTree import Element, SubElement, tostring
 
 import numpy as np
@@ -34,8 +37,12 @@ from controller.params import ControllerParams
 from controller.references import make_reference
 from plant.dart_plant import PlantConfig
 from reports.atomic import atomic_path
-from verification.loops.closed_loop import loop_setup
-from verification.loops.cosim import MAT3, QUAT, XYZ, controller_parameters, var_names
+from verification.loops.closed_loop import LoopSetup, UrdfPath, loop_setup
+from verification.loops.cosim import controller_parameters
+from verification.loops.fmu_instance import MAT3, QUAT, XYZ, var_names
+
+if TYPE_CHECKING:
+    from controller.references import Reference
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -45,7 +52,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_SSP = ROOT / "fmus" / "build" / "JetcubLoop.ssp"
 
 
-def loop_connections(joint_names, jet_names) -> list[tuple[str, str, str, str]]:
+def loop_connections(joint_names: Sequence[str], jet_names: Sequence[str]) -> list[tuple[str, str, str, str]]:
     """(startElement, startConnector, endElement, endConnector) of every connection."""
     state = (var_names("I_p_B", XYZ) + var_names("I_q_B", QUAT) + var_names("I_R_B", MAT3) + var_names("I_v_B", XYZ)
              + var_names("I_omega_B", XYZ) + var_names("s", joint_names) + var_names("ds", joint_names)
@@ -54,8 +61,9 @@ def loop_connections(joint_names, jet_names) -> list[tuple[str, str, str, str]]:
     return [("plant", n, "controller", n) for n in state] + [("controller", n, "plant", n) for n in command]
 
 
-def loop_parameters(urdf, reference, params: ControllerParams, duration: float, plant_config: PlantConfig | None = None,
-                    orientation_input: str = "matrix"):
+def loop_parameters(urdf: UrdfPath, reference: Reference, params: ControllerParams, duration: float,
+                    plant_config: PlantConfig | None = None,
+                    orientation_input: str = "matrix") -> tuple[dict[str, Any], dict[str, Any], LoopSetup]:
     """(controller values, plant values, LoopSetup) exactly as run_cosim sets them."""
     from fmus.plant_fmu import start_values
 
@@ -66,7 +74,7 @@ def loop_parameters(urdf, reference, params: ControllerParams, duration: float, 
     return ctrl, plant, setup
 
 
-def _ssv(name: str, values: dict, types: dict) -> bytes:
+def _ssv(name: str, values: dict[str, Any], types: dict[str, str]) -> bytes:
     root = Element("ssv:ParameterSet", {"xmlns:ssv": SSV, "version": "1.0", "name": name})
     params = SubElement(root, "ssv:Parameters")
     for key, value in values.items():
@@ -80,9 +88,10 @@ def _ssv(name: str, values: dict, types: dict) -> bytes:
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
 
 
-def write_loop_ssp(controller_fmu, plant_fmu, urdf, reference=None, params: ControllerParams | None = None,
-                   duration: float = 5.0, plant_config: PlantConfig | None = None, out=None,
-                   orientation_input: str = "matrix") -> Path:
+def write_loop_ssp(controller_fmu: str | os.PathLike[str], plant_fmu: str | os.PathLike[str], urdf: UrdfPath,
+                   reference: Reference | None = None, params: ControllerParams | None = None,
+                   duration: float = 5.0, plant_config: PlantConfig | None = None,
+                   out: str | os.PathLike[str] | None = None, orientation_input: str = "matrix") -> Path:
     """Write the .ssp of the loop (default: Task 1 from (0, 0, 5) m, default gains) to ``out``
     (default fmus/build/JetcubLoop.ssp) and return its path."""
     from fmpy import read_model_description
@@ -136,8 +145,8 @@ def write_loop_ssp(controller_fmu, plant_fmu, urdf, reference=None, params: Cont
     return out
 
 
-def run_ssp_libcosim(ssp, n_steps: int, observe: dict[str, list[str]], step_size: float | None = None,
-                     log_level: str = "WARNING") -> dict[str, dict[str, np.ndarray]]:
+def run_ssp_libcosim(ssp: str | os.PathLike[str], n_steps: int, observe: dict[str, list[str]],
+                     step_size: float | None = None, log_level: str = "WARNING") -> dict[str, dict[str, np.ndarray]]:
     """Run ``ssp`` in libcosim for ``n_steps`` steps; {component: {variable: values after each
     step (n_steps,)}} of the Real variables in ``observe``. ``step_size`` [s] overrides the SSP's."""
     from libcosimpy.CosimExecution import CosimExecution
@@ -172,7 +181,7 @@ def run_ssp_libcosim(ssp, n_steps: int, observe: dict[str, list[str]], step_size
     return {comp: dict(zip(names, out[comp].T)) for comp, names in observe.items()}
 
 
-def build_loop(urdf=None, out_dir=None) -> list[Path]:
+def build_loop(urdf: UrdfPath | None = None, out_dir: str | os.PathLike[str] | None = None) -> list[Path]:
     """``jetcub fmu build``: both FMUs and the .ssp of the loop (Task 1) in ``out_dir``
     (default fmus/build); returns [controller FMU, plant FMU, SSP]."""
     from fmus.build import build_all

@@ -15,13 +15,19 @@ import math
 import os
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
 
 from controller.paper import FIG2_EXPERIMENTS, STABLE_RANGES
 from verification.requirements.campaigns import FIG2_CONTROLLERS, STABLE_COM_MAX, STABLE_ROT_MAX, STABLE_ROT_STRICT
+
+if TYPE_CHECKING:
+    from reports.trace import Trace
+    from verification.pipeline.executor import CampaignProgress, Executor
 
 #: STABLE-RANGE grids, extending past the paper's ranges (30 < c0, c1 < 75; 20 < c2 < 60)
 STABLE_C0 = (10.0, 20.0, 30.0, 45.0, 60.0, 75.0, 100.0, 150.0)
@@ -30,8 +36,20 @@ STABLE_C2 = (5.0, 10.0, 20.0, 30.0, 45.0, 60.0, 80.0, 120.0)
 #: λ_m of the L1-COVERAGE trade-off (the default is 50)
 LAMBDA_M_TRADEOFF = (500.0, 5000.0)
 THIN = 5  # keep every THIN-th control step in the plotted series
+
+
+class QuickPlan(TypedDict):
+    """The quick campaigns' sizes: FIG2's runs, horizons [s], the ablation's tasks."""
+
+    fig2_runs: int
+    chirp: float
+    stable: float
+    printed: float
+    ablation_tasks: tuple[str, ...]
+
+
 #: quick horizons [s]: the tasks fly full length (every figure's window is simulated)
-QUICK = {"fig2_runs": 3, "chirp": 10.0, "stable": 4.0, "printed": 4.0, "ablation_tasks": ("task1",)}
+QUICK: QuickPlan = {"fig2_runs": 3, "chirp": 10.0, "stable": 4.0, "printed": 4.0, "ablation_tasks": ("task1",)}
 
 
 @dataclass(frozen=True)
@@ -94,7 +112,7 @@ def _run_job(job: Job) -> dict:
     return summarize(trace, job, time.perf_counter() - t0)
 
 
-def summarize(trace, job: Job, wall: float = math.nan) -> dict:
+def summarize(trace: Trace, job: Job, wall: float = math.nan) -> dict:
     """The JSON-able summary of one run's Trace (what run_job returns): its figures, stability,
     Lemma 1 coverage, the thinned rotation-error series, for a task run the STL results of the
     suite's and ``job.specs``' specs (``stl``, with the evaluation's wall time ``stl_s``); saves the
@@ -118,8 +136,10 @@ def summarize(trace, job: Job, wall: float = math.nan) -> dict:
         "group": job.group, "key": job.key, "scenario": job.scenario, "controller": job.label or job.controller,
         "gains": job.gains, "duration_s": duration, "simulated_s": float(t[-1]) if len(t) else 0.0,
         "wall_s": wall, "diverged": diverged, "qp_failures": qp_fail,
-        "stable": bool(complete and rot_max < STABLE_ROT_MAX and float(np.max(com)) < STABLE_COM_MAX),
-        "stable_strict": bool(complete and rot_max < STABLE_ROT_STRICT and float(np.max(com)) < STABLE_COM_MAX),
+        "stable": bool(complete and rot_max is not None and rot_max < STABLE_ROT_MAX
+                       and float(np.max(com)) < STABLE_COM_MAX),
+        "stable_strict": bool(complete and rot_max is not None and rot_max < STABLE_ROT_STRICT
+                              and float(np.max(com)) < STABLE_COM_MAX),
         "rot_error_max": rot_max, "com_error_max": float(np.max(com)) if finite else None,
         "first_tumble_t": _first(t, rot >= STABLE_ROT_MAX), "first_com_1m_t": _first(t, com >= STABLE_COM_MAX),
         "figures": [f.as_dict() for f in figs],
@@ -191,7 +211,8 @@ def plan(out_dir: Path, quick: bool, seed: int, controller_fmu: str | None = Non
     return jobs
 
 
-def run_jobs(jobs: list[Job], n_workers: int, progress=None, executor=None) -> list[dict]:
+def run_jobs(jobs: list[Job], n_workers: int, progress: Callable[[int, int, Job | None], Any] | None = None,
+             executor: Executor | None = None) -> list[dict]:
     """Run jobs on ``executor`` (verification.pipeline.executor; default: a local pool of
     ``n_workers`` processes, 1 = this process); results in job order. Longest jobs first for a
     better packing; ``progress(done, total, job)`` after each."""
@@ -200,12 +221,12 @@ def run_jobs(jobs: list[Job], n_workers: int, progress=None, executor=None) -> l
 
     by_label = {f"{j.group} {j.key}": j for j in jobs}
 
-    def report(p):
+    def report(p: CampaignProgress) -> None:
         if progress and p.last is not None and not p.finished:
             progress(p.done, p.total, by_label.get(p.last))
 
     own = executor is None
-    ex = make_executor("local", jobs=max(1, n_workers)) if own else executor
+    ex = make_executor("local", jobs=max(1, n_workers)) if executor is None else executor
     try:
         return ex.map(run_job, jobs, progress=report if progress else None,
                       cost=lambda j: j.duration or DURATIONS[j.scenario], label="closed-loop runs")

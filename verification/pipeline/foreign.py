@@ -35,7 +35,9 @@ import hashlib
 import re
 import shutil
 import time
+from collections.abc import Callable, Collection, Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -48,6 +50,10 @@ from verification.requirements import fmu_contract as fc
 from verification.requirements import fmu_interface as fi
 from verification.requirements.registry import REQUIREMENTS, Verdict
 
+if TYPE_CHECKING:
+    from reports.trace import Trace
+    from verification.pipeline.executor import Executor
+
 #: the scenario of the hover run (its figures only: no requirement of the registry judges it)
 HOVER = "hover"
 TASK_REQUIREMENTS = ("TASK1-COM", "TASK2-COM", "TASK3-COM", "TASK-ATTITUDE", "INPUT-BOUNDS", "THRUST-LIMITS",
@@ -58,14 +64,14 @@ TASK_REQUIREMENTS = ("TASK1-COM", "TASK2-COM", "TASK3-COM", "TASK-ATTITUDE", "IN
 class NonConformingFmu(ValueError):
     """The FMU does not honour the controller-FMU contract; ``problems`` lists every departure."""
 
-    def __init__(self, fmu_path, problems: list[str]):
+    def __init__(self, fmu_path: str | Path, problems: list[str]):
         self.problems = list(problems)
         lines = "\n".join(f"  - {p}" for p in self.problems)
         super().__init__(f"{Path(fmu_path).name} does not conform to the controller-FMU contract "
                          f"(docs/fmu-interface.md): {len(self.problems)} problem(s)\n{lines}")
 
 
-def robot_names(urdf=None) -> tuple[list[str], list[str]]:
+def robot_names(urdf: str | Path | None = None) -> tuple[list[str], list[str]]:
     """The robot's controlled joints and jets (the names the contract's variables carry)."""
     from controller.model import RobotModel
     from verification.robot.urdf import urdf_path
@@ -74,7 +80,7 @@ def robot_names(urdf=None) -> tuple[list[str], list[str]]:
     return list(model.joint_names), [j.name for j in model.jets]
 
 
-def interface_report(fmu_path, validators: bool = True) -> dict:
+def interface_report(fmu_path: str | Path, validators: bool = True) -> dict:
     """What ``jetcub fmu check --interface`` prints: {file, problems (the contract's), validators
     ({fmpy/fmutool problems} or None), conforms, reference ('inputs' | 'parameter' | None),
     optional (row -> present), not_applicable (requirement -> reason), provenance}."""
@@ -83,7 +89,7 @@ def interface_report(fmu_path, validators: bool = True) -> dict:
     path = Path(fmu_path)
     J, K = robot_names()
     problems = fi.check_interface(path, J, K)
-    out = {"file": str(path), "problems": problems, "validators": None, "conforms": not problems,
+    out: dict[str, Any] = {"file": str(path), "problems": problems, "validators": None, "conforms": not problems,
            "reference": None, "optional": {}, "not_applicable": {}, "provenance": None}
     if validators and path.is_file():
         out["validators"] = check_fmu(path)
@@ -143,6 +149,8 @@ def run_foreign_job(job: Job) -> dict:
     from verification.requirements.figures import DURATIONS
     from verification.robot.urdf import urdf_path
 
+    if job.controller_fmu is None:
+        raise ValueError(f"{job.group} {job.key}: a foreign job flies a controller FMU (Job.controller_fmu)")
     duration = DURATIONS[job.scenario] if job.duration is None else job.duration
     t0 = time.perf_counter()
     try:
@@ -155,15 +163,17 @@ def run_foreign_job(job: Job) -> dict:
     return summarize(trace, job, time.perf_counter() - t0)
 
 
-def plan_foreign(out_dir: Path, quick: bool, seed: int, fmu: Path, label: str, parameters) -> list[Job]:
+def plan_foreign(out_dir: Path, quick: bool, seed: int, fmu: Path, label: str, parameters: Collection[str]
+                 ) -> list[Job]:
     """Every job of a --controller-fmu run (module docstring); ``parameters``: the FMU's parameter names."""
     from controller.paper import FIG2_EXPERIMENTS
     from verification.pipeline.campaign import LAMBDA_M_TRADEOFF, QUICK, STABLE_C0, STABLE_C1
 
-    out_dir, fmu = Path(out_dir), str(fmu)
+    out_dir, fmu_file = Path(out_dir), str(fmu)
 
-    def mine(group, key, scenario, duration=None, gains=None, **kw):
-        return Job(group, key, scenario, label, duration, dict(gains or {}), controller_fmu=fmu, label=label,
+    def mine(group: str, key: str, scenario: str, duration: float | None = None, gains: dict | None = None,
+             **kw: Any) -> Job:
+        return Job(group, key, scenario, label, duration, dict(gains or {}), controller_fmu=fmu_file, label=label,
                    foreign=True, **kw)
 
     jobs = [mine("hover", HOVER, HOVER, save=str(out_dir / "traces" / f"{HOVER}.npz"), record_links=True)]
@@ -217,9 +227,12 @@ def _stl_unreadable(v: Verdict, absent: dict[str, str]) -> Verdict:
     errs = [r for r in d.get("stl") or [] if r.get("status") == "error"]
     if v.status != "error" or d.get("stl_status") != "error" or py not in ("pass", "fail", "info") or not errs:
         return v
-    rows = [m.group(1) if (m := _NO_ROW.match(str(r.get("reason", "")))) else None for r in errs]
-    if any(r is None or r not in absent for r in rows):
-        return v
+    rows: list[str] = []
+    for r in errs:
+        m = _NO_ROW.match(str(r.get("reason", "")))
+        if m is None or m.group(1) not in absent:
+            return v
+        rows.append(m.group(1))
     specs = sorted({str(r.get("spec", "?")) for r in errs})
     outputs = ", ".join(dict.fromkeys(absent[r] for r in rows))
     note = (f"; STL specs {', '.join(specs)} not evaluated: they read rows the controller FMU does not output "
@@ -231,7 +244,8 @@ class ForeignVerifyRun(VerifyRun):
     """A ``jetcub verify`` run (verification.pipeline.verify.VerifyRun) for the controller FMU
     ``fmu``: the stages the module docstring lists."""
 
-    def __init__(self, out: Path, quick: bool, jobs: int, seed: int, progress: bool, executor, fmu):
+    def __init__(self, out: Path, quick: bool, jobs: int, seed: int, progress: bool, executor: Executor | None,
+                 fmu: str | Path):
         super().__init__(out, quick, jobs, seed, progress, executor)
         self.source = Path(fmu)
         self.use_fmu = True
@@ -265,7 +279,7 @@ class ForeignVerifyRun(VerifyRun):
         self.verdicts.append(_na("FMU-EQUIVALENT", self.na["FMU-EQUIVALENT"]))
         return str(self.fmu)
 
-    def _valid(self, check_fmu, rel: str) -> Verdict:
+    def _valid(self, check_fmu: Callable[[Path], list[str]], rel: str) -> Verdict:
         problems = check_fmu(self.fmu)
         self.fmu_info[self.fmu.name]["problems"] = problems
         return Verdict("FMU-VALID", "pass" if not problems else "fail",
@@ -274,16 +288,19 @@ class ForeignVerifyRun(VerifyRun):
                        [(self.fmu.name, p, "no problem") for p in problems], len(problems), [rel],
                        {"problems": {self.fmu.name: problems}, "contract_problems": []})
 
-    def campaign(self, controller_fmu) -> None:
+    def campaign(self, controller_fmu: str | Path | None) -> None:
+        if controller_fmu is None:
+            raise ValueError("a --controller-fmu run needs its controller FMU (the fmus stage returns it)")
         job_list = plan_foreign(self.out, self.quick, self.seed, Path(controller_fmu), self.label, self.parameters)
-        self.prog.note(f"{len(job_list)} closed-loop runs ({self.label} in the loop) on {self.executor.describe()}")
-        self.results = self.executor.map(run_job, job_list, cost=_cost, reusable=saved_files_exist,
-                                         label="closed-loop runs")
+        executor = self._executor()
+        self.prog.note(f"{len(job_list)} closed-loop runs ({self.label} in the loop) on {executor.describe()}")
+        self.results = executor.map(run_job, job_list, cost=_cost, reusable=saved_files_exist,
+                                    label="closed-loop runs")
         self.rejected = {r["scenario"]: r["rejected"] for r in self.results if "rejected" in r}
         for why in dict.fromkeys(self.rejected.values()):
             self.prog.note(why)
 
-    def task_verdicts(self) -> dict:
+    def task_verdicts(self) -> dict[str, Trace]:
         from reports.trace import Trace
 
         hover = [r for r in self.results if r["group"] == "hover"]
@@ -301,7 +318,7 @@ class ForeignVerifyRun(VerifyRun):
                 self.evidence[HOVER] = [str(Path(r["trace"]).relative_to(self.out))]
         return traces
 
-    def _reasons(self, rids) -> dict[str, str]:
+    def _reasons(self, rids: Iterable[str]) -> dict[str, str]:
         """{requirement: why n/a}: the contract's (not_applicable) and the scenarios the FMU rejected."""
         out = {rid: self.na[rid] for rid in rids if rid in self.na}
         for rid in rids:
@@ -311,7 +328,7 @@ class ForeignVerifyRun(VerifyRun):
                 out[rid] = "; ".join(dict.fromkeys(hit))
         return out
 
-    def _apply_na(self, n0: int, rids) -> None:
+    def _apply_na(self, n0: int, rids: Iterable[str]) -> None:
         """The verdicts from index n0 on whose requirement is n/a for this FMU, replaced by n/a."""
         why = self._reasons(rids)
         self.verdicts[n0:] = [_na(v.id, why[v.id]) if v.id in why else v for v in self.verdicts[n0:]]
@@ -354,7 +371,7 @@ class ForeignVerifyRun(VerifyRun):
         return p
 
 
-def check_conforms(fmu_path) -> None:
+def check_conforms(fmu_path: str | Path) -> None:
     """Raise :class:`NonConformingFmu` (every problem listed) unless the FMU honours the contract;
     a missing file is one problem."""
     J, K = robot_names()
@@ -363,8 +380,9 @@ def check_conforms(fmu_path) -> None:
         raise NonConformingFmu(fmu_path, problems)
 
 
-def run_verify_foreign(fmu_path, out_dir, quick: bool = False, jobs: int = 2, seed: int = 20261213,
-                       progress: bool = True, junit=None, executor=None, specs=()) -> dict:
+def run_verify_foreign(fmu_path: str | Path, out_dir: str | Path, quick: bool = False, jobs: int = 2,
+                       seed: int = 20261213, progress: bool = True, junit: str | Path | None = None,
+                       executor: Executor | None = None, specs: Iterable[str | Path] = ()) -> dict:
     """``jetcub verify --controller-fmu FILE``: the verdicts document (verify.run_verify's outputs).
     Raises :class:`NonConformingFmu` before anything is written when the FMU departs from the
     contract. ``executor``, ``specs``: as verify.run_verify."""
@@ -376,7 +394,7 @@ def run_verify_foreign(fmu_path, out_dir, quick: bool = False, jobs: int = 2, se
     out.mkdir(parents=True, exist_ok=True)
     (out / LOG_NAME).unlink(missing_ok=True)
     own = executor is None
-    executor = make_executor("local", jobs=jobs, out_dir=out, progress=progress) if own else executor
+    executor = make_executor("local", jobs=jobs, out_dir=out, progress=progress) if executor is None else executor
     run = ForeignVerifyRun(out, quick, jobs, seed, progress, executor, fmu_path)
     run.user_specs, run.spec_sources = user_specs, sources
     try:
@@ -395,7 +413,7 @@ def run_verify_foreign(fmu_path, out_dir, quick: bool = False, jobs: int = 2, se
             executor.close()
 
 
-def hover_summary(out_dir) -> str | None:
+def hover_summary(out_dir: str | Path) -> str | None:
     """One line on the hover run of a --controller-fmu run (OUT/campaign.json), or None."""
     import json
 

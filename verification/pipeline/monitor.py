@@ -24,6 +24,7 @@ import datetime as _dt
 import hashlib
 import os
 import time
+from collections.abc import Iterable
 from pathlib import Path
 
 from verification.pipeline.verify_outputs import (
@@ -49,7 +50,7 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def run_monitor(mcap: str | Path, spec_files=(), out_dir: str | Path | None = None,
+def run_monitor(mcap: str | Path, spec_files: Iterable[str | Path] = (), out_dir: str | Path | None = None,
                 scenario: str | None = None) -> dict:
     """Evaluate the specs on the recording and write the files above; return the verdicts
     document. Raises stl.SpecError (a bad spec file) and reports.validation.SchemaError (a file

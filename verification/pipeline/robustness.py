@@ -23,8 +23,10 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -50,15 +52,21 @@ from verification.search.margins import (
     run_searches,
 )
 
+if TYPE_CHECKING:
+    import argparse
+
+    from verification.pipeline.executor import Executor
+    from verification.search.margins import MarginJob
+
 # --- the campaign ---------------------------------------------------------------------------------
 
 @dataclass
 class _Runs:
     """Every run of the campaign (job -> result), flown through ``executor`` (None: this process)."""
 
-    executor: object = None
+    executor: Executor | None = None
     results: dict = field(default_factory=dict)
-    log: object = None
+    log: Callable[[str], None] | None = None
 
     def fly(self, jobs: list, label: str) -> list[dict]:
         todo = list(dict.fromkeys(j for j in jobs if j not in self.results))
@@ -66,7 +74,7 @@ class _Runs:
             if self.log:
                 self.log(f"robustness: {label}: {len(todo)} run(s)")
 
-            def cost(j):
+            def cost(j: MarginJob) -> float:
                 return (j.duration or 20.0) / (4.0 if j.stop_on else 1.0)
 
             if self.executor is None:
@@ -77,7 +85,8 @@ class _Runs:
         return [self.results[j] for j in jobs]
 
 
-def run_robustness(plan: RobustnessPlan = FULL, seed: int = DEFAULT_SEED, executor=None, log=None) -> dict:
+def run_robustness(plan: RobustnessPlan = FULL, seed: int = DEFAULT_SEED, executor: Executor | None = None,
+                   log: Callable[[str], None] | None = None) -> dict:
     """Fly ``plan`` (on ``executor``, an verification.pipeline.executor Executor, or in this process);
     the campaign's result document (JSON-able; :func:`margin_verdicts` makes the rows of it)."""
     t0 = time.perf_counter()
@@ -116,13 +125,14 @@ def run_robustness(plan: RobustnessPlan = FULL, seed: int = DEFAULT_SEED, execut
     axes = {}
     for a in plan.axes:
         hi, tol = plan.bracket(a)
+        axis = BY_NAME[a]
         chains = {}
         for c in ctrls:
             for t in tasks:
                 chains[f"{c}/{t}"] = _chain(plan, a, c, t, nominal[(c, t)], need[(c, t)], found.get((a, c, t)),
                                             searches.get((a, c, t)), job_of)
-        axes[a] = {"hi": hi, "tol": None if BY_NAME[a].values is not None else tol,
-                   "values": list(BY_NAME[a].values) if BY_NAME[a].values is not None else None, "chains": chains}
+        axes[a] = {"hi": hi, "tol": None if axis.values is not None else tol,
+                   "values": list(axis.values) if axis.values is not None else None, "chains": chains}
     combined = _combinations(plan, seed, axes, need, nominal, runs) if plan.combos else None
     faults = [_fault(plan, c, j, fault_jobs[(c, j)], runs.results[fault_jobs[(c, j)]], nominal[(c, plan.fault_task)]
                      if (c, plan.fault_task) in nominal else None) for c in ctrls for j in plan.fault_jets]
@@ -183,7 +193,7 @@ def _combinations(plan, seed, axes, need, nominal, runs) -> dict:
     margin = {}  # (axis, controller) -> the smallest margin over the tasks (None: none)
     for a in names:
         for c in plan.controllers:
-            ms = []
+            ms: list[float | None] = []
             for t in plan.tasks:
                 ch = axes[a]["chains"][f"{c}/{t}"]
                 if ch["status"] in ("error",):
@@ -192,7 +202,8 @@ def _combinations(plan, seed, axes, need, nominal, runs) -> dict:
                     continue
                 else:
                     ms.append(ch.get("margin") or 0.0)
-            margin[(a, c)] = None if not ms or any(m is None for m in ms) else min(ms)
+            known = [m for m in ms if m is not None]
+            margin[(a, c)] = None if not ms or len(known) < len(ms) else min(known)
     rows, jobs = [], []
     for i, u in enumerate(draws):
         for c in plan.controllers:
@@ -259,8 +270,8 @@ def _fault(plan, c, jet, job, res, nominal) -> dict:
     return out
 
 
-def guarded_margin_verdicts(plan: RobustnessPlan, seed: int, executor=None,
-                            log=None) -> tuple[list[Verdict], dict | None]:
+def guarded_margin_verdicts(plan: RobustnessPlan, seed: int, executor: Executor | None = None,
+                            log: Callable[[str], None] | None = None) -> tuple[list[Verdict], dict | None]:
     """Run the campaign and make its rows; a campaign that raised makes every row an error."""
     import traceback
 
@@ -316,7 +327,8 @@ def replay(spec: str, task: str, controller: str, duration: float | None, seed: 
     return res
 
 
-def loop_urdf(job):
+def loop_urdf(job: MarginJob) -> Path:
+    """The robot URDF the plant of ``job``'s loop flies (its imperfection's model)."""
     from verification.loops.imperfections import loop_config
 
     return loop_config(dict(job.imperfection), job.seed).urdf
@@ -348,7 +360,7 @@ def write_campaign(out_dir: Path, doc: dict, verdicts: list[Verdict]) -> list[Pa
     return paths
 
 
-def cli_robustness(args) -> int:
+def cli_robustness(args: argparse.Namespace) -> int:
     """``jetcub robustness`` (the parsed command line of verification.cli); its exit code: 0 the
     rows were measured (they are findings), 3 a row is an error; a replay: 0 its run meets its
     figures, 1 it does not, 3 a figure could not be measured."""

@@ -8,6 +8,7 @@ of ``jetcub verify --quick``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 from verification.loops.imperfections import AXES, BY_NAME
 from verification.search.margins import MarginSearch
@@ -59,7 +60,7 @@ class RobustnessPlan:
         """(hi, tol) of ``axis`` in this plan."""
         a = BY_NAME[axis]
         if axis in dict(self.brackets):
-            return tuple(float(x) for x in dict(self.brackets)[axis])
+            return cast(tuple[float, float], tuple(float(x) for x in dict(self.brackets)[axis]))  # (hi, tol)
         if self.quick:
             return (a.quick_hi if a.quick_hi is not None else a.hi), (a.quick_tol if a.quick_tol is not None else a.tol)
         return a.hi, a.tol

@@ -37,13 +37,13 @@ from verification.pipeline.executor import OptionError, add_executor_arguments, 
 EXIT = {"pass": 0, "fail": 1, "error": 3}
 
 
-def _positive(name: str, v, integer: bool = True) -> None:
+def _positive(name: str, v: object, integer: bool = True) -> None:
     ok = (isinstance(v, int) and v >= 1) if integer else (isinstance(v, (int, float)) and math.isfinite(v) and v > 0)
     if v is not None and not ok:
         raise OptionError(f"{name} = {v!r}; expected {'an integer >= 1' if integer else 'a positive number'}")
 
 
-def add_parsers(sub) -> None:
+def add_parsers(sub: argparse._SubParsersAction) -> None:
     """Add ``explore`` and ``falsify`` to the ``jetcub`` subcommands."""
     from verification.search.explore import PROPERTIES
     from verification.search.falsify import ENGINES, FULL_BUDGET, SCENARIOS
@@ -97,7 +97,7 @@ def add_parsers(sub) -> None:
     add_executor_arguments(fal, what="searches")
 
 
-def _replay_args(args, what: str) -> None:
+def _replay_args(args: argparse.Namespace, what: str) -> None:
     if not args.file or args.line is None:
         raise OptionError(f"{what} replay needs FILE (the cases .jsonl) and --line K")
     _positive("--line", args.line)
@@ -120,9 +120,9 @@ def run_explore_command(args: argparse.Namespace) -> int:
 
     if args.action == "replay":
         _replay_args(args, "explore")
-        out = explore.replay(args.file, args.line)
-        print(json.dumps(out, indent=1))
-        return 0 if out["measures"]["passed"] else 1
+        replayed = explore.replay(args.file, args.line)
+        print(json.dumps(replayed, indent=1))
+        return 0 if replayed["measures"]["passed"] else 1
     if args.file or args.line is not None:
         raise OptionError("FILE and --line belong to 'explore replay'")
     _positive("--examples", args.examples)

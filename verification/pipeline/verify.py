@@ -28,10 +28,13 @@ import datetime as _dt
 import sys
 import time
 import traceback
+from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from controller import numerics
 from reports.atomic import atomic_write_text
 from verification.pipeline.campaign import plan, run_job
 from verification.pipeline.executor import ExecutorError, make_executor, saved_files_exist
@@ -63,6 +66,12 @@ from verification.requirements.registry import (
     error,
     verdicts_document,
 )
+
+if TYPE_CHECKING:
+    from reports.trace import Trace
+    from verification.pipeline.campaign import Job
+    from verification.pipeline.executor import Executor
+    from verification.requirements.stl import Spec
 
 LOG_NAME = "verify.log"
 
@@ -97,7 +106,7 @@ class Progress:
 class VerifyRun:
     """The state of one ``jetcub verify`` run: what has been measured so far and the outputs."""
 
-    def __init__(self, out: Path, quick: bool, jobs: int, seed: int, progress: bool, executor=None):
+    def __init__(self, out: Path, quick: bool, jobs: int, seed: int, progress: bool, executor: Executor | None = None):
         self.out, self.quick, self.jobs, self.seed = out, quick, jobs, seed
         self.executor = executor  # every campaign of the run (verification.pipeline.executor)
         self.prog = Progress(progress)
@@ -109,8 +118,16 @@ class VerifyRun:
         self.results: list[dict] = []
         self.bundle_extra: dict = {}
         self.use_fmu = False
-        self.user_specs, self.spec_sources = [], ()  # the user's STL specs (--spec): Spec list, (path, text)
+        #: the user's STL specs (--spec): Spec list, (path, text)
+        self.user_specs: list[Spec] = []
+        self.spec_sources: tuple[tuple[str, str], ...] = ()
         self.stage_seconds: dict[str, float] = {}
+
+    def _executor(self) -> Executor:
+        """The run's executor (every campaign stage needs one)."""
+        if self.executor is None:
+            raise ExecutorError("this verify run has no executor (verification.pipeline.executor): pass one")
+        return self.executor
 
     # --- the stages ------------------------------------------------------------------------
     def fmus(self) -> str | None:
@@ -129,11 +146,12 @@ class VerifyRun:
 
     def campaign(self, controller_fmu: str | None) -> None:
         job_list = plan(self.out, self.quick, self.seed, controller_fmu, specs=self.spec_sources)
-        self.prog.note(f"{len(job_list)} closed-loop runs on {self.executor.describe()}")
-        self.results = self.executor.map(run_job, job_list, cost=_job_cost, reusable=saved_files_exist,
-                                         label="closed-loop runs")
+        executor = self._executor()
+        self.prog.note(f"{len(job_list)} closed-loop runs on {executor.describe()}")
+        self.results = executor.map(run_job, job_list, cost=_job_cost, reusable=saved_files_exist,
+                                    label="closed-loop runs")
 
-    def task_verdicts(self) -> dict:
+    def task_verdicts(self) -> dict[str, Trace]:
         from reports.trace import Trace
 
         tasks = {r["key"]: r for r in self.results if r["group"] == "task" and "error" not in r}
@@ -192,7 +210,7 @@ class VerifyRun:
         try:
             from verification.search import falsify
             self.bundle_extra["exploration"] = falsify.exploration_bundle(
-                self.out, self.quick, self.seed, map_fn=self.executor.mapper("exploration"))
+                self.out, self.quick, self.seed, map_fn=self._executor().mapper("exploration"))
             self.bundle_extra["exploration_traces"] = falsify.exploration_traces(self.out)
         except ExecutorError:
             raise
@@ -222,7 +240,7 @@ class VerifyRun:
         self.prog.note(f"writing {name} failed: {type(exc).__name__}: {exc}")
 
     # --- the documents ---------------------------------------------------------------------
-    def timed(self, stage: str, fn, *args):
+    def timed(self, stage: str, fn: Callable[..., Any], *args: Any) -> Any:
         """Run a stage and record its wall time [s] (provenance stage_seconds)."""
         t0 = time.perf_counter()
         try:
@@ -237,7 +255,8 @@ class VerifyRun:
                 "executor": self.executor.provenance() if self.executor is not None else None,
                 "workers": self.jobs, "tasks_via_fmu": self.use_fmu, "stage_seconds": dict(self.stage_seconds),
                 "user_specs": [path for path, _ in self.spec_sources],
-                "stl_evaluation_s": sum(r.get("stl_s", 0.0) for r in getattr(self, "tasks", {}).values())}
+                "stl_evaluation_s": sum(r.get("stl_s", 0.0) for r in getattr(self, "tasks", {}).values()),
+                "numerics": numerics.fingerprint()}
 
     def document(self) -> dict:
         for v in self.verdicts:
@@ -250,7 +269,7 @@ class VerifyRun:
         write_json(self.out / "verdicts.json", doc)
         return doc
 
-    def write_all(self, junit) -> dict:
+    def write_all(self, junit: str | Path | None) -> dict:
         out = self.out
         doc = self.write_verdicts()
         write_json(out / "requirement_details.json", {"requirements": [v.details_dict() for v in self.verdicts],
@@ -258,7 +277,7 @@ class VerifyRun:
                                                               "tasks_via_fmu": self.use_fmu}})
         tasks = getattr(self, "tasks", {})
         mcaps = self.write_mcaps(doc)
-        bundle = {
+        bundle: dict[str, Any] = {
             "schema": "jetcub-results/1", "verdicts": "verdicts.json",
             "traces": {n: str(Path(r["trace"]).relative_to(out)) for n, r in tasks.items() if r.get("trace")},
             "mcap": mcaps, "fig2": fig2_bundle(self.results, self.bundle_extra.get("fig2_summary")),
@@ -292,7 +311,7 @@ class VerifyRun:
 
     def write_mcaps(self, doc: dict) -> dict:
         """One MCAP per task Trace, /verdicts included."""
-        mcaps = {}
+        mcaps: dict[str, str] = {}
         if not getattr(self, "traces", None):
             return mcaps
         try:
@@ -328,8 +347,8 @@ class VerifyRun:
 
 
 def run_verify(out_dir: str | Path, quick: bool = False, jobs: int = 2, seed: int = 20261213,
-               progress: bool = True, junit: str | Path | None = None, specs=(), executor=None,
-               update_baseline: bool = False) -> dict:
+               progress: bool = True, junit: str | Path | None = None, specs: Iterable[str | Path] = (),
+               executor: Executor | None = None, update_baseline: bool = False) -> dict:
     """Compute every requirement; write the files above; return the verdicts document (its
     ``exit_code`` is the CLI's). ``specs``: the user's STL spec files (their requirements become
     rows of their own; a bad file raises stl.SpecError before anything runs). An exception that
@@ -342,7 +361,7 @@ def run_verify(out_dir: str | Path, quick: bool = False, jobs: int = 2, seed: in
     out.mkdir(parents=True, exist_ok=True)
     (out / LOG_NAME).unlink(missing_ok=True)
     own = executor is None
-    executor = make_executor("local", jobs=jobs, out_dir=out, progress=progress) if own else executor
+    executor = make_executor("local", jobs=jobs, out_dir=out, progress=progress) if executor is None else executor
     run = VerifyRun(out, quick, jobs, seed, progress, executor)
     run.user_specs, run.spec_sources = user_specs, sources
     try:
@@ -364,7 +383,7 @@ def run_verify(out_dir: str | Path, quick: bool = False, jobs: int = 2, seed: in
             executor.close()
 
 
-def _job_cost(job) -> float:
+def _job_cost(job: Job) -> float:
     """A closed-loop job's simulated time [s]: the longest go first (a better packing)."""
     from verification.requirements.figures import DURATIONS
 

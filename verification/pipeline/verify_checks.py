@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import math
 import traceback
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from verification.pipeline.executor import ExecutorError, make_executor
 from verification.requirements import campaigns as cc
@@ -20,8 +23,15 @@ from verification.requirements.registry import (
     judged,
 )
 
+if TYPE_CHECKING:
+    import numpy as np
 
-def guarded(rids, fn, *args, **kw) -> list[Verdict]:
+    from reports.trace import Trace
+    from verification.pipeline.executor import Executor
+    from verification.requirements.stl import Spec
+
+
+def guarded(rids: Sequence[str], fn: Callable[..., Any], *args: Any, **kw: Any) -> list[Verdict]:
     """Run a check that returns a Verdict or a list of them; an exception makes every requirement
     in ``rids`` an ``error`` whose reason is the exception (traceback in its details)."""
     try:
@@ -47,7 +57,7 @@ def stl_merged(verdicts: list[Verdict], tasks: dict) -> list[Verdict]:
                 if v.id in STL_REQUIREMENTS else v for v in verdicts]
 
 
-def stl_user_verdicts(user_specs: list, tasks: dict, evidence: dict) -> list[Verdict]:
+def stl_user_verdicts(user_specs: list[Spec], tasks: dict, evidence: dict) -> list[Verdict]:
     """The user's requirements (--spec), from the STL results of the task runs."""
     try:
         return stl_verdicts.spec_verdicts(user_specs, tasks, evidence)
@@ -68,10 +78,11 @@ def _reduced(rid: str, res, summary: str) -> Verdict:
                    {"measured": d["measured"]})
 
 
-def reduced_loop_verdicts(rng, quick: bool, jobs: int, task1_trace=None, executor=None) -> list[Verdict]:
+def reduced_loop_verdicts(rng: np.random.Generator, quick: bool, jobs: int, task1_trace: Trace | None = None,
+                          executor: Executor | None = None) -> list[Verdict]:
     """The reduced-loop checks, their cases run on ``executor`` (default: a local pool of ``jobs``)."""
     own = executor is None
-    executor = make_executor("local", jobs=jobs) if own else executor
+    executor = make_executor("local", jobs=jobs) if executor is None else executor
     try:
         return _reduced_loop_run(rng, quick, {"map_fn": executor.mapper("reduced-loop checks")}, task1_trace)
     finally:
@@ -108,7 +119,7 @@ def _l1_local(rng, quick, kw) -> Verdict:
 
 def _eq18a(rng, quick, kw, task1_trace) -> Verdict:
     from controller.model import RobotModel
-    from verification.lemma1 import checks as rl
+    from verification.lemma1 import eq18a as rl
     from verification.lemma1.model import inertia_path_from_trace
     from verification.robot.urdf import urdf_path
 
@@ -142,7 +153,7 @@ def linear_verdict() -> Verdict:
     return Verdict("LINEAR-ANALYSIS", "info", summary, pr["slowest_rate"], details=res)
 
 
-def oracle_verdict(n: int, seed: int, model_urdf=None) -> Verdict:
+def oracle_verdict(n: int, seed: int, model_urdf: str | Path | None = None) -> Verdict:
     from verification.requirements.oracles import plant_oracle
     from verification.robot.urdf import urdf_path
 

@@ -12,11 +12,16 @@ import subprocess
 import sys
 from importlib import metadata
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from reports.atomic import atomic_write_text
 from verification.requirements.registry import SUITE_SPECS
+
+if TYPE_CHECKING:
+    from reports.trace import Trace
+    from verification.requirements.stl import Spec
 
 PACKAGES = ("jetcub", "dartpy", "pin", "icub-models", "numpy", "scipy", "osqp", "fmpy", "pythonfmu", "control",
             "mcap", "foxglove-sdk", "hypothesis", "plotly")
@@ -74,12 +79,12 @@ def _clean(o):
     return o
 
 
-def write_json(path: Path, obj) -> None:
+def write_json(path: Path, obj: Any) -> None:
     atomic_write_text(Path(path), json.dumps(_clean(json.loads(json.dumps(obj, default=_json_default))),
                                              indent=1, allow_nan=False) + "\n")
 
 
-def mcap_channels(trace, user_specs: list) -> dict:
+def mcap_channels(trace: Trace, user_specs: list[Spec]) -> dict:
     """The MCAP channels besides write_mcap's own (docs/mcap-schema.md): /qp/solution and
     /plant/clips (what the suite's specs read), /robustness/<spec id> (the running robustness of
     every spec, the suite's and the user's, that applies to the run)."""
@@ -92,7 +97,7 @@ def fig2_bundle(results: list[dict], summary: dict | None) -> dict:
     """Fig. 2's runs per controller label for the report, plus the hold-R_d(0) line."""
     from controller.references import chirp_frequency
 
-    runs = {}
+    runs: dict[str, list[dict]] = {}
     for r in results:
         if r["group"] != "fig2" or "error" in r:
             continue

@@ -38,7 +38,12 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
+
+if TYPE_CHECKING:
+    from verification.requirements.registry import Verdict
 
 #: the committed baselines, one per mode
 BASELINE_DIR = Path(__file__).resolve().parents[1] / "baselines"
@@ -71,6 +76,41 @@ JUSTIFICATION = (
 _FLOAT_TYPES = (int, float)
 
 
+class VerdictLike(Protocol):
+    """What :func:`collect_figures` reads of a verdict (a registry Verdict, or one read back from a
+    verify output folder by :func:`saved_run`)."""
+
+    @property
+    def id(self) -> str: ...
+
+    @property
+    def status(self) -> str: ...
+
+    @property
+    def value(self) -> float | None: ...
+
+    @property
+    def details(self) -> dict: ...
+
+
+class BaselineRun(Protocol):
+    """What :func:`verify_stage` reads of a ``jetcub verify`` run (verification.pipeline.verify.VerifyRun)."""
+
+    @property
+    def verdicts(self) -> Sequence[VerdictLike]: ...
+
+    @property
+    def results(self) -> list[dict]: ...
+
+    @property
+    def quick(self) -> bool: ...
+
+    @property
+    def seed(self) -> int: ...
+
+    def provenance(self) -> dict: ...
+
+
 def baseline_path(quick: bool) -> Path:
     return BASELINE_DIR / ("quick.json" if quick else "full.json")
 
@@ -84,7 +124,7 @@ def _num(v):
 
 
 class _Figures:
-    def __init__(self):
+    def __init__(self) -> None:
         self.out: dict[str, dict] = {}
 
     def add(self, group: str, name: str, value, unit: str, kind: str) -> None:
@@ -100,40 +140,58 @@ _FIGURE_KINDS = {"m": "closed-loop", "rad": "closed-loop", "N/s": "closed-loop",
 _ROUND_OFF_FIGURES = ("THRUST-MAX", "THRUST-MIN", "PLANT-CLIP")
 
 
-def collect_figures(verdicts: list, results: list[dict]) -> dict[str, dict]:
-    """{name: {group, value, unit, kind}} of a verify run, from its verdicts' details and its job
-    results (verification.pipeline.campaign.run_job summaries)."""
-    by = {v.id: v for v in verdicts}
+def collect_figures(verdicts: Sequence[VerdictLike], results: list[dict]) -> dict[str, dict]:
+    """{name: {group, value, unit, kind}} of a verify run, from its job results
+    (verification.pipeline.campaign.run_job summaries) and its verdicts' details, in that order."""
     F = _Figures()
-    T, L, C, A = "BASELINE-TASKS", "BASELINE-LEMMA1", "BASELINE-CAMPAIGNS", "BASELINE-ANALYSES"
     for r in results:
-        if "error" in r:
-            continue
-        if r["group"] == "task":
-            n = r["key"]
-            for f in r.get("figures", []):
-                if f.get("status") == "error":
-                    continue
-                kind = "round-off" if f["id"] in _ROUND_OFF_FIGURES else _FIGURE_KINDS.get(f["unit"], "closed-loop")
-                F.add(T, f"{n}.{f['id']}", f["measured"], f["unit"], kind)
-            F.add(T, f"{n}.rot_error_max", r.get("rot_error_max"), "rad", "closed-loop")
-            F.add(T, f"{n}.com_error_max", r.get("com_error_max"), "m", "closed-loop")
-        elif r["group"] in ("printed", "ablation", "tradeoff"):
-            F.add(C, f"{r['group']}.{r['key']}.rot_error_max", r.get("rot_error_max"), "rad", "closed-loop")
-            F.add(C, f"{r['group']}.{r['key']}.com_error_max", r.get("com_error_max"), "m", "closed-loop")
-            F.add(C, f"{r['group']}.{r['key']}.stable", r.get("stable"), "1", "flag")
-            if r.get("lemma1"):
-                F.add(C, f"{r['group']}.{r['key']}.lemma1_informative", r["lemma1"].get("informative"), "steps",
-                      "event-count")
-        elif r["group"] == "stable":
-            F.add(C, f"stable.{r['key']}.stable", r.get("stable"), "1", "flag")
-            # the margin of a stable point (none for an unstable one: a tumble's maximum is no figure)
-            F.add(C, f"stable.{r['key']}.rot_error_max", r.get("rot_error_max") if r.get("stable") else None, "rad",
-                  "closed-loop")
-        elif r["group"] == "fig2":
-            F.add(C, f"fig2.{r['key']}.stable", r.get("stable"), "1", "flag")
-    def d(rid):
-        return by[rid].details if rid in by and by[rid].status != "error" else {}
+        if "error" not in r:
+            _run_figures(F, r)
+    by = {v.id: v for v in verdicts}
+    _task_figures(F, by)
+    _campaign_figures(F, by)
+    return F.out
+
+
+def _run_figures(F: _Figures, r: dict) -> None:
+    """The figures of one job result (a task run, a campaign run)."""
+    T, C = "BASELINE-TASKS", "BASELINE-CAMPAIGNS"
+    if r["group"] == "task":
+        n = r["key"]
+        for f in r.get("figures", []):
+            if f.get("status") == "error":
+                continue
+            kind = "round-off" if f["id"] in _ROUND_OFF_FIGURES else _FIGURE_KINDS.get(f["unit"], "closed-loop")
+            F.add(T, f"{n}.{f['id']}", f["measured"], f["unit"], kind)
+        F.add(T, f"{n}.rot_error_max", r.get("rot_error_max"), "rad", "closed-loop")
+        F.add(T, f"{n}.com_error_max", r.get("com_error_max"), "m", "closed-loop")
+    elif r["group"] in ("printed", "ablation", "tradeoff"):
+        F.add(C, f"{r['group']}.{r['key']}.rot_error_max", r.get("rot_error_max"), "rad", "closed-loop")
+        F.add(C, f"{r['group']}.{r['key']}.com_error_max", r.get("com_error_max"), "m", "closed-loop")
+        F.add(C, f"{r['group']}.{r['key']}.stable", r.get("stable"), "1", "flag")
+        if r.get("lemma1"):
+            F.add(C, f"{r['group']}.{r['key']}.lemma1_informative", r["lemma1"].get("informative"), "steps",
+                  "event-count")
+    elif r["group"] == "stable":
+        F.add(C, f"stable.{r['key']}.stable", r.get("stable"), "1", "flag")
+        # the margin of a stable point (none for an unstable one: a tumble's maximum is no figure)
+        F.add(C, f"stable.{r['key']}.rot_error_max", r.get("rot_error_max") if r.get("stable") else None, "rad",
+              "closed-loop")
+    elif r["group"] == "fig2":
+        F.add(C, f"fig2.{r['key']}.stable", r.get("stable"), "1", "flag")
+
+
+def _details(by: Mapping[str, VerdictLike], rid: str) -> dict:
+    """The details of the verdict of ``rid`` ({} when there is none or it is an error)."""
+    return by[rid].details if rid in by and by[rid].status != "error" else {}
+
+
+def _task_figures(F: _Figures, by: Mapping[str, VerdictLike]) -> None:
+    """The figures of the task and Lemma 1 verdicts' details."""
+    T, L = "BASELINE-TASKS", "BASELINE-LEMMA1"
+
+    def d(rid: str) -> dict:
+        return _details(by, rid)
 
     for task, per in d("THRUST-SATURATION").get("per_task", {}).items():
         for jet, s in per.items():
@@ -168,7 +226,13 @@ def collect_figures(verdicts: list, results: list[dict]) -> dict[str, dict]:
     m = d("EQ18A-INERTIA").get("measured", {})
     F.add(L, "eq18a.worst_vdot", m.get("worst_vdot"), "1", "analysis")
     F.add(L, "eq18a.robot_path_max_drift_ratio", m.get("robot_path_max_drift_ratio"), "1", "closed-loop")
-    fig2 = d("FIG2-COMPARISON")
+
+
+def _campaign_figures(F: _Figures, by: Mapping[str, VerdictLike]) -> None:
+    """The figures of the campaign and analysis verdicts (FIG2, paper as printed, linear analysis,
+    oracle, FMU equivalence)."""
+    C, A = "BASELINE-CAMPAIGNS", "BASELINE-ANALYSES"
+    fig2 = _details(by, "FIG2-COMPARISON")
     for w in fig2.get("windows", []):
         for label, v in w.get("means", {}).items():
             F.add(C, f"fig2.window_{w['t0']:g}s.{label}", v, "rad", "closed-loop")
@@ -177,17 +241,16 @@ def collect_figures(verdicts: list, results: list[dict]) -> dict[str, dict]:
     for rid in ("PAPER-AS-PRINTED-TASK1", "PAPER-AS-PRINTED-TASK2", "PAPER-AS-PRINTED-TASK3"):
         if rid in by and by[rid].status != "error":
             F.add(C, f"{rid.lower()}.value", by[rid].value, "1", "closed-loop")
-    s = d("LINEAR-ANALYSIS").get("summary_paper_range", {})
+    s = _details(by, "LINEAR-ANALYSIS").get("summary_paper_range", {})
     for k in ("min_zeta", "slowest_rate", "max_zeta_of_min", "fastest_slowest_rate", "max_t_60_to_1_deg"):
         F.add(A, f"linear.{k}", s.get(k), "1", "analysis")
-    for q, v in d("PLANT-ORACLE").get("max_abs_difference", {}).items():
+    for q, v in _details(by, "PLANT-ORACLE").get("max_abs_difference", {}).items():
         F.add(A, f"oracle.{q}", v, "", "oracle")
     if "FMU-EQUIVALENT" in by and by["FMU-EQUIVALENT"].status != "error":
         F.add(A, "fmu_equivalent.worst_difference", by["FMU-EQUIVALENT"].value, "", "round-off")
-    return F.out
 
 
-def matches(base, new, rel_tol: float, abs_tol: float) -> bool:
+def matches(base: float | None, new: float | None, rel_tol: float, abs_tol: float) -> bool:
     """|new − base| <= abs_tol + rel_tol·|base|; both non-finite (None, NaN) counts as a match."""
     b = None if base is None or not math.isfinite(base) else float(base)
     n = None if new is None or not math.isfinite(new) else float(new)
@@ -215,7 +278,7 @@ def load_baseline(path: Path) -> dict:
     return doc
 
 
-def compare(baseline: dict, figures: dict[str, dict], where: str = "the baseline") -> list:
+def compare(baseline: dict, figures: dict[str, dict], where: str = "the baseline") -> list[Verdict]:
     """One verdict per BASELINE_GROUPS row (module docstring)."""
     from verification.requirements.registry import MAX_LISTED, Verdict, error
 
@@ -260,7 +323,8 @@ def _fmt(v) -> str:
     return "none" if v is None else f"{v:.6g}"
 
 
-def baseline_verdicts(verdicts: list, results: list[dict], quick: bool, seed: int, path: Path | None = None) -> list:
+def baseline_verdicts(verdicts: Sequence[VerdictLike], results: list[dict], quick: bool, seed: int,
+                      path: Path | None = None) -> list[Verdict]:
     """The BASELINE rows of a verify run: its figures against the committed file of its mode
     (n/a for another seed than the baseline's; error without a readable file)."""
     from verification.requirements.registry import Verdict, error
@@ -307,7 +371,7 @@ def write_baseline(path: Path, doc: dict) -> Path:
     return atomic_write_text(Path(path), json.dumps(doc, indent=1, sort_keys=False, allow_nan=False) + "\n")
 
 
-def verify_stage(run, update: bool = False) -> list:
+def verify_stage(run: BaselineRun, update: bool = False) -> list[Verdict]:
     """The BASELINE rows of a ``jetcub verify`` run (a VerifyRun: its ``verdicts``, ``results``,
     ``quick``, ``seed`` and ``provenance()``). With ``update`` the baseline file of its mode is
     first rewritten from this run (atomically; the tolerances of figures it already had are kept),
@@ -335,11 +399,11 @@ def verify_stage(run, update: bool = False) -> list:
 class _SavedVerdict:
     """A verdict as saved in a verify output folder (id, status, value, details)."""
 
-    def __init__(self, rid: str, status: str, value, details: dict):
+    def __init__(self, rid: str, status: str, value: float | None, details: dict):
         self.id, self.status, self.value, self.details = rid, status, value, details
 
 
-def saved_run(out) -> tuple[list, list[dict]]:
+def saved_run(out: str | Path) -> tuple[list[_SavedVerdict], list[dict]]:
     """(verdicts, results) of a finished ``jetcub verify`` output folder — verdicts.json,
     requirement_details.json and campaign.json — for :func:`collect_figures` without re-running."""
     out = Path(out)

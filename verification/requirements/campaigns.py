@@ -7,6 +7,8 @@ group with no run, makes the verdicts that need it ``error``.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 
@@ -50,7 +52,7 @@ def fig2_summary(results: list[dict], subject: str = SUBJECT) -> dict:
     runs, bad = _group(results, "fig2")
     labels = (subject,) + tuple(k for k in FIG2_CONTROLLERS if k != SUBJECT)
     paper = [r for r in runs if r["controller"] in (subject, PAPER_BASELINE)]
-    out = {"n_runs": len(paper), "n_runs_all": len(runs),
+    out: dict[str, Any] = {"n_runs": len(paper), "n_runs_all": len(runs),
            "errors": [{"key": r["key"], "error": r["error"]} for r in bad],
            "unstable": [r["key"] for r in paper if not r["stable"]],
            "unstable_strict": [r["key"] for r in paper if not r["stable_strict"]],
@@ -159,7 +161,7 @@ def stable_summary(results: list[dict], subject: str = SUBJECT) -> dict:
     mb = [r for r in runs if r["controller"] == "momentum-based"]
     c0s = sorted({r["gains"]["c0"] for r in tb})
     c1s = sorted({r["gains"]["c1"] for r in tb})
-    grid = [[None] * len(c1s) for _ in c0s]
+    grid: list[list[dict | None]] = [[None] * len(c1s) for _ in c0s]
     for r in tb:
         grid[c0s.index(r["gains"]["c0"])][c1s.index(r["gains"]["c1"])] = {
             "stable": r["stable"], "rot_error_max": r["rot_error_max"], "com_error_max": r["com_error_max"]}
@@ -314,7 +316,7 @@ def tradeoff_rows(results: list[dict], task1: dict | None) -> list[dict]:
     return sorted(rows, key=lambda x: x["lambda_m"])
 
 
-def hold_still_error(t) -> np.ndarray:
+def hold_still_error(t: Iterable[float]) -> np.ndarray:
     """The rotation-error norm [rad] of a robot that holds R_d(0) while the chirp moves R_d(t)
     (FIG2's "does the baseline track at all" line), at the times ``t`` [s]."""
     from controller.frames import rotation_error_angle

@@ -20,12 +20,18 @@ the Trace only (the run they report).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from controller.paper import COM_ERROR_BOUND, MANOEUVRE_DURATION, TASK2_COM_PEAK, U1_MAX, U2_MAX
 from controller.references import MANOEUVRE_START, RAMP_DURATION, REFERENCES
+
+if TYPE_CHECKING:
+    from reports.trace import Trace
 
 #: full-length durations [s]: each reference's own (controller.references)
 DURATIONS = {name: float(cls.duration) for name, cls in REFERENCES.items()}
@@ -99,7 +105,8 @@ def _empty_window(fid, statement, bound, unit, trace, t0: float) -> Figure:
                         f"t = {end:.2f} s")
 
 
-def max_figure(fid, statement, t, value, bound, unit, strict=True, trace=None, t0: float = 0.0) -> Figure:
+def max_figure(fid: str, statement: str, t: np.ndarray, value: npt.ArrayLike, bound: float, unit: str,
+               strict: bool = True, trace: Trace | None = None, t0: float = 0.0) -> Figure:
     """max over the window of ``value`` against ``bound`` (value < bound, or <= if not strict)."""
     value = np.asarray(value, dtype=float)
     if value.size == 0:
@@ -110,7 +117,9 @@ def max_figure(fid, statement, t, value, bound, unit, strict=True, trace=None, t
     return Figure(fid, statement, measured, bound, unit, v, n)
 
 
-def rms_figure(fid, statement, t, err, bound, unit, trace=None, t0: float = 0.0) -> Figure:
+def rms_figure(fid: str, statement: str, t: np.ndarray, err: npt.ArrayLike, bound: float, unit: str,
+               trace: Trace | None = None, t0: float = 0.0) -> Figure:
+    """RMS over the window of ``err`` against ``bound`` (rms <= bound)."""
     err = np.asarray(err, dtype=float)
     if err.size == 0:
         return _empty_window(fid, statement, bound, unit, trace, t0)
@@ -129,7 +138,7 @@ def _rows(trace, *names) -> list[str]:
     return [n for n in names if n not in trace.rows]
 
 
-def absent_reason(trace, missing) -> str | None:
+def absent_reason(trace: Trace, missing: Sequence[str]) -> str | None:
     """Why the rows ``missing`` are not in the Trace, when every one of them is absent because the
     controller under test does not output it (meta['absent_rows']: row -> its FMU outputs): a
     sentence naming the outputs (status n/a); None otherwise (a missing row is then an error)."""
@@ -241,7 +250,7 @@ def _thrust_figures(trace) -> list[Figure]:
     return out
 
 
-def run_health(trace) -> list[Figure]:
+def run_health(trace: Trace) -> list[Figure]:
     """Figures every run must meet: inputs, thrust limits, finiteness, QP, divergence, full length."""
     t = trace["t"]
     meta = trace.meta
@@ -271,7 +280,7 @@ def run_health(trace) -> list[Figure]:
     return out
 
 
-def scenario_figures(trace) -> list[Figure]:
+def scenario_figures(trace: Trace) -> list[Figure]:
     """The paper's figures for the trace's scenario (meta['scenario']), plus :func:`run_health`."""
     name = trace.meta.get("scenario")
     t = trace["t"]

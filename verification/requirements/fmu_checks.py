@@ -15,19 +15,25 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from reports.trace import Trace
+    from verification.requirements.registry import Verdict
 
 _FMUTOOL = ("import sys; from fmu_manipulation_toolbox.cli.fmutool import fmutool; "
             "sys.argv[0] = 'fmutool'; fmutool()")
 
 
-def fmpy_problems(path) -> list[str]:
+def fmpy_problems(path: str | Path) -> list[str]:
     from fmpy.validation import validate_fmu
 
     return [f"fmpy: {p}" for p in validate_fmu(str(path))]
 
 
-def fmutool_problems(path) -> list[str]:
+def fmutool_problems(path: str | Path) -> list[str]:
     res = subprocess.run([sys.executable, "-c", _FMUTOOL, "-input", str(path), "-check"], capture_output=True,
                          text=True, timeout=300)
     problems = []
@@ -40,7 +46,7 @@ def fmutool_problems(path) -> list[str]:
     return problems
 
 
-def check_fmu(path) -> list[str]:
+def check_fmu(path: str | Path) -> list[str]:
     """Problems of one FMU found by both validators (a missing file is a problem too)."""
     path = Path(path)
     if not path.is_file():
@@ -48,12 +54,12 @@ def check_fmu(path) -> list[str]:
     return fmpy_problems(path) + fmutool_problems(path)
 
 
-def check_all(paths) -> dict[str, list[str]]:
+def check_all(paths: Iterable[str | Path]) -> dict[str, list[str]]:
     """{FMU file name: problems} for every path."""
     return {Path(p).name: check_fmu(p) for p in paths}
 
 
-def build(out_dir=None) -> list[Path]:
+def build(out_dir: str | Path | None = None) -> list[Path]:
     """``jetcub fmu build``: JetcubController.fmu, JetcubPlant.fmu and JetcubLoop.ssp in
     ``out_dir`` (default fmus/build), built from the working tree."""
     from verification.loops.ssp import build_loop
@@ -61,7 +67,7 @@ def build(out_dir=None) -> list[Path]:
     return build_loop(out_dir=out_dir)
 
 
-def check(out_dir=None) -> dict[str, list[str]]:
+def check(out_dir: str | Path | None = None) -> dict[str, list[str]]:
     """``jetcub fmu check``: both validators on the two FMUs in ``out_dir`` (default fmus/build)."""
     from fmus.build import DEFAULT_OUT
 
@@ -73,7 +79,7 @@ def check(out_dir=None) -> dict[str, list[str]]:
 NOT_DETERMINISTIC = {"qp_solve_time_s"}
 
 
-def max_row_difference(a, b) -> tuple[float, str]:
+def max_row_difference(a: Trace, b: Trace) -> tuple[float, str]:
     """Largest |a − b| over every Trace row both share (NaN equal to NaN), and the row's name."""
     import numpy as np
 
@@ -90,7 +96,7 @@ def max_row_difference(a, b) -> tuple[float, str]:
     return worst, where
 
 
-def valid_verdict(fmus: list[Path], problems: dict, info: dict):
+def valid_verdict(fmus: list[Path], problems: dict, info: dict) -> Verdict:
     """FMU-VALID from the validators' problem lists ({fmu name: [problem, ...]})."""
     from verification.requirements.registry import Verdict
 
@@ -103,7 +109,7 @@ def valid_verdict(fmus: list[Path], problems: dict, info: dict):
                    [info[p.name]["path"] for p in fmus if p.name in info], {"problems": problems})
 
 
-def equivalence_verdict(direct, fmu, duration: float, evidence: list[str]):
+def equivalence_verdict(direct: Trace, fmu: Trace, duration: float, evidence: list[str]) -> Verdict:
     """FMU-EQUIVALENT from two Traces of the same run (direct call, controller FMU in the loop)."""
     from verification.requirements.registry import EQUIVALENCE_TOL, Verdict, error
 
@@ -123,7 +129,7 @@ def equivalence_verdict(direct, fmu, duration: float, evidence: list[str]):
                     "excluded": sorted(NOT_DETERMINISTIC), "coupling": "gauss-seidel"})
 
 
-def verdicts(out: Path, quick: bool, info: dict) -> list:
+def verdicts(out: Path, quick: bool, info: dict) -> list[Verdict]:
     """FMU-VALID and FMU-EQUIVALENT for ``jetcub verify``: build both FMUs into ``out/fmus``, run
     both validators, and fly Task 1 (5 s; quick 1 s) with the controller FMU in the loop and with
     the direct call. ``info`` receives {fmu name: {path, sha256, problems}}. A validator or run
@@ -215,7 +221,7 @@ def _state_content(blob: bytes) -> dict:
             "qp_history": len(doc["slave"].get("qp_history", []))}
 
 
-def state_rollback(controller_fmu, urdf, quick: bool = True) -> dict:
+def state_rollback(controller_fmu: str | Path, urdf: str | Path, quick: bool = True) -> dict:
     """Task 1 flown with the controller FMU and the in-process plant for k0 + n steps, recording the
     plant state fed to every step; the FMU state saved (and serialized) at step k0. Then: restore
     it in the same instance and step the same n steps again with the same inputs; and deserialize
@@ -267,7 +273,7 @@ def _first_difference(a, b) -> tuple[int, int, float] | None:
     return i, j, float(abs(a[i, j] - b[i, j]))
 
 
-def state_verdict(out: Path, quick: bool, urdf=None):
+def state_verdict(out: Path, quick: bool, urdf: str | Path | None = None) -> Verdict:
     """FMU-STATE: save, step, restore, step reproduces the run bit for bit — in the same instance
     and in a fresh one from the serialized state — and the state carries the integral (4a) and the
     QP warm start. A missing controller FMU is an error."""
@@ -281,7 +287,8 @@ def state_verdict(out: Path, quick: bool, urdf=None):
         return error("FMU-STATE", f"no controller FMU at {cfmu}")
     r = state_rollback(cfmu, urdf or urdf_path(), quick)
     k0, n, t = r["k0"], r["n"], r["period_s"]
-    viol, parts = [], []
+    viol: list[tuple[str, float, float | str, float | str]] = []  # (what, t, found, expected)
+    parts: list[str] = []
     for what, block in (("restored in the same instance", r["again"]), ("deserialized into a fresh instance",
                                                                          r["fresh"])):
         diff = _first_difference(r["first"], block)

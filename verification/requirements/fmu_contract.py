@@ -29,6 +29,7 @@ verification.requirements.registry needs from the controller FMU.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 from controller.references import REFERENCES
@@ -84,11 +85,11 @@ class Spec:
         if self.unit is not None and self.unit not in UNITS:
             raise ValueError(f"Spec '{self.prefix}': unit {self.unit!r} is not in UNITS")
 
-    def names(self, joint_names=(), jet_names=()) -> list[str]:
+    def names(self, joint_names: Iterable[str] = (), jet_names: Iterable[str] = ()) -> list[str]:
         labels = self.resolved_labels(joint_names, jet_names)
         return [f"{self.prefix}_{x}" for x in labels] if labels else [self.prefix]
 
-    def resolved_labels(self, joint_names=(), jet_names=()) -> tuple[str, ...]:
+    def resolved_labels(self, joint_names: Iterable[str] = (), jet_names: Iterable[str] = ()) -> tuple[str, ...]:
         if self.labels == JOINTS:
             return tuple(joint_names)
         if self.labels == JETS:

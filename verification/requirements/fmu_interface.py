@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from verification.requirements.fmu_contract import (
     BUILT_IN_REFERENCES,
@@ -38,6 +40,9 @@ from verification.requirements.fmu_contract import (
     Spec,
 )
 
+if TYPE_CHECKING:
+    from fmpy.model_description import ModelDescription
+
 _BASE = ("kg", "m", "rad", "s", "A", "K", "mol", "cd")  # the order units are written in
 
 _INPUT_VARIABILITY = ("continuous", "discrete")
@@ -46,7 +51,7 @@ _PARAMETER_VARIABILITY = ("fixed", "tunable")
 
 
 # --- reading a model description ------------------------------------------------------------------
-def _read(fmu_path) -> tuple[object | None, list[str]]:
+def _read(fmu_path: str | Path) -> tuple[ModelDescription | None, list[str]]:
     """(fmpy ModelDescription or None, problems reading it)."""
     from fmpy import read_model_description
 
@@ -155,7 +160,7 @@ def _step_problems(md, variables: dict, definitions: dict) -> list[str]:
     period = variables.get("period")
     if period is not None:
         declared = True
-        start = getattr(period, "start", None)
+        start: Any = getattr(period, "start", None)
         try:
             p = float(start)
         except (TypeError, ValueError):
@@ -169,7 +174,7 @@ def _step_problems(md, variables: dict, definitions: dict) -> list[str]:
     return problems
 
 
-def check_interface(fmu_path, joint_names, jet_names) -> list[str]:
+def check_interface(fmu_path: str | Path, joint_names: Iterable[str], jet_names: Iterable[str]) -> list[str]:
     """Every way the FMU at ``fmu_path`` departs from the contract, as sentences naming the
     variable and what was expected (empty: the suite can fly it). ``joint_names``, ``jet_names``:
     the robot's (controller.model.RobotModel(urdf).joint_names, [j.name for j in .jets])."""
@@ -245,7 +250,7 @@ def _reference_problems(variables: dict, definitions: dict) -> list[str]:
     return problems
 
 
-def has_reference_inputs(fmu_path) -> bool:
+def has_reference_inputs(fmu_path: str | Path) -> bool:
     """The FMU declares every reference input (:data:`REFERENCE_INPUTS`) as the contract says: the
     suite feeds it the scenario reference at every step (else it sets the parameter ``reference``)."""
     md, problems = _read(fmu_path)
@@ -262,7 +267,8 @@ def _names_from_inputs(variables: dict) -> tuple[list[str], list[str]]:
     return [n[2:] for n in inputs if n.startswith("s_")], [n[2:] for n in inputs if n.startswith("T_")]
 
 
-def available_optional(fmu_path, joint_names=None, jet_names=None) -> dict[str, bool]:
+def available_optional(fmu_path: str | Path, joint_names: Iterable[str] | None = None,
+                       jet_names: Iterable[str] | None = None) -> dict[str, bool]:
     """{Trace row: the FMU declares every output that fills it, with the contract's type,
     causality and unit} for every optional row of :data:`OPTIONAL_OUTPUTS`. Joint and jet names
     default to those of the FMU's inputs s_<joint>, T_<jet>."""
@@ -283,7 +289,7 @@ def available_optional(fmu_path, joint_names=None, jet_names=None) -> dict[str, 
     return out
 
 
-def missing_outputs(available: dict[str, bool], rows) -> list[str]:
+def missing_outputs(available: dict[str, bool], rows: Iterable[str]) -> list[str]:
     """The output patterns (e.g. 'qp_u1_<jet>') of the ``rows`` the FMU does not fill, without a
     master fallback, each once."""
     out = []
@@ -294,7 +300,8 @@ def missing_outputs(available: dict[str, bool], rows) -> list[str]:
     return out
 
 
-def not_applicable(fmu_path, foreign: bool = True, joint_names=None, jet_names=None) -> dict[str, str]:
+def not_applicable(fmu_path: str | Path, foreign: bool = True, joint_names: Iterable[str] | None = None,
+                   jet_names: Iterable[str] | None = None) -> dict[str, str]:
     """{requirement id: why it cannot be judged for this FMU} (status n/a): a requirement about
     jetcub's own controller (for a ``foreign`` FMU), or one whose rows come from outputs the FMU
     lacks (named), or whose runs need a parameter it lacks (named)."""
@@ -330,7 +337,7 @@ def not_applicable(fmu_path, foreign: bool = True, joint_names=None, jet_names=N
     return out
 
 
-def fmu_provenance(fmu_path) -> dict:
+def fmu_provenance(fmu_path: str | Path) -> dict:
     """What identifies the FMU file: name, size, sha256, and the modelDescription's fmiVersion,
     modelName, modelIdentifier, GUID, generationTool, generationDateAndTime, author."""
     path = Path(fmu_path)

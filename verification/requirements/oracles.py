@@ -11,6 +11,8 @@ mismatched time step (half of |ḣ|) exceed it by 1e5 or more."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 
@@ -30,7 +32,7 @@ def _random_rotation(rng: np.random.Generator) -> np.ndarray:
     return pin.Quaternion(q[3], q[0], q[1], q[2]).toRotationMatrix()
 
 
-def plant_oracle(urdf, n_states: int, seed: int, model_urdf=None) -> dict:
+def plant_oracle(urdf: str | Path, n_states: int, seed: int, model_urdf: str | Path | None = None) -> dict:
     """Max abs difference per quantity over ``n_states`` random states (seeded); ``model_urdf``:
     the robot pinocchio loads (default: the same ``urdf`` as DART)."""
     if n_states < 1:

@@ -33,6 +33,9 @@ Tolerances (ours, from what the rows can resolve):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -52,6 +55,10 @@ from controller.paper import (
 )
 from controller.references import RAMP_DURATION
 
+if TYPE_CHECKING:
+    from reports.trace import Trace
+    from verification.requirements.registry import Verdict
+
 RID = "REFERENCES"
 VALUE_TOL = 1e-9
 DETECT = 1e-12
@@ -66,9 +73,11 @@ class _Checks:
     violations (scenario, property, measured, expected)."""
 
     def __init__(self, scenario: str):
-        self.scenario, self.items, self.text = scenario, [], []
+        self.scenario = scenario
+        self.items: list[dict] = []
+        self.text: list[str] = []
 
-    def add(self, prop: str, measured, expected, ok: bool) -> bool:
+    def add(self, prop: str, measured: float | None, expected: float, ok: bool) -> bool:
         self.items.append({"property": prop, "measured": measured, "expected": expected, "ok": bool(ok)})
         return ok
 
@@ -157,7 +166,7 @@ def _duration(c: _Checks, what: str, t: np.ndarray, i0: int | None, i1: int | No
     return d
 
 
-def check_task1(tr) -> _Checks:
+def check_task1(tr: Trace) -> _Checks:
     c = _Checks("task1")
     t = np.asarray(tr["t"], dtype=float)
     rpy = np.asarray(tr["rpy_ref"], dtype=float)
@@ -176,7 +185,7 @@ def check_task1(tr) -> _Checks:
     return c
 
 
-def check_task2(tr) -> _Checks:
+def check_task2(tr: Trace) -> _Checks:
     c = _Checks("task2")
     t = np.asarray(tr["t"], dtype=float)
     rpy = np.asarray(tr["rpy_ref"], dtype=float)
@@ -210,7 +219,7 @@ def check_task2(tr) -> _Checks:
     return c
 
 
-def check_task3(tr) -> _Checks:
+def check_task3(tr: Trace) -> _Checks:
     c = _Checks("task3")
     t = np.asarray(tr["t"], dtype=float)
     rpy = np.asarray(tr["rpy_ref"], dtype=float)
@@ -239,7 +248,7 @@ def check_task3(tr) -> _Checks:
     return c
 
 
-def check_chirp(tr) -> _Checks:
+def check_chirp(tr: Trace) -> _Checks:
     c = _Checks("chirp")
     t = np.asarray(tr["t"], dtype=float)
     rpy = np.asarray(tr["rpy_ref"], dtype=float)
@@ -257,7 +266,8 @@ def check_chirp(tr) -> _Checks:
 CHECKS = {"task1": check_task1, "task2": check_task2, "task3": check_task3, "chirp": check_chirp}
 
 
-def check_references(traces: dict, evidence: dict | None = None, scenarios=tuple(CHECKS)):
+def check_references(traces: dict[str, Trace], evidence: dict | None = None,
+                     scenarios: Sequence[str] = tuple(CHECKS)) -> Verdict:
     """REFERENCES over the ``traces`` {scenario: Trace} of the ``scenarios`` (every one required:
     a missing Trace or rows is an error)."""
     from verification.requirements.registry import MAX_LISTED, Verdict, error
@@ -284,11 +294,9 @@ def check_references(traces: dict, evidence: dict | None = None, scenarios=tuple
                    {c.scenario: c.items for c in results})
 
 
-def verify_references(traces: dict, evidence: dict, results: list[dict], out) -> object:
+def verify_references(traces: dict[str, Trace], evidence: dict, results: list[dict], out: str | Path) -> Verdict:
     """REFERENCES in ``jetcub verify``: the task Traces and the chirp Trace the campaign saved (the
     first task-based FIG2 run, ``traces/chirp.npz``); a missing one is an error."""
-    from pathlib import Path
-
     from reports.trace import Trace
 
     traces = dict(traces)

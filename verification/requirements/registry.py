@@ -18,6 +18,7 @@ The document passes when no verdict is ``fail`` or ``error``. Checks live in
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from controller.paper import JETCAT_MODELS, STABLE_RANGES
@@ -286,7 +287,8 @@ def status_of_parts(rid: str, parts: list[str]) -> str:
     return judged(rid, "fail" not in parts)
 
 
-def passed(statuses) -> bool:
+def passed(statuses: Iterable[str]) -> bool:
+    """No status is a fail or an error."""
     return all(s not in ("fail", "error") for s in statuses)
 
 

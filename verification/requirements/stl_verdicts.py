@@ -26,11 +26,16 @@ import dataclasses
 import functools
 import math
 import re
+from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from verification.requirements import registry, stl
 from verification.requirements.registry import MAX_LISTED, Requirement, Verdict, error
 from verification.requirements.stl.results import _rho_text
+
+if TYPE_CHECKING:
+    from reports.trace import Trace
 
 SUITE_SPECS = registry.SUITE_SPECS
 _SUITE_FILE = stl.PAPER_SPECS.resolve()
@@ -43,14 +48,17 @@ def _id_line(text: str, rid: str) -> int:
     return text[:m.start()].count("\n") + 1 if m else 1
 
 
-def read_spec_files(paths, reserved: bool = True) -> tuple[list[stl.Spec], tuple[tuple[str, str], ...]]:
+def read_spec_files(paths: Iterable[str | Path], reserved: bool = True
+                    ) -> tuple[list[stl.Spec], tuple[tuple[str, str], ...]]:
     """(specs, sources) of the user's spec files: each file read once and validated (raises
     :class:`stl.SpecError` naming the file, the line, the requirement and what was expected);
     ``sources`` = ((path, text), ...) for the workers. A requirement id may appear in one file
     only; with ``reserved`` (jetcub verify) none may be one of the suite's requirements, and the
     suite's own file is refused (its specs are evaluated anyway). Without (jetcub monitor) the
     suite's ids are allowed from the suite's own file only."""
-    specs, sources, owner = [], [], {}
+    specs: list[stl.Spec] = []
+    sources: list[tuple[str, str]] = []
+    owner: dict[str, str] = {}
     for path in paths:
         path = Path(path)
         try:
@@ -95,7 +103,7 @@ def run_requirements(specs: list[stl.Spec]) -> dict[str, Requirement | None]:
 
 # --- in the worker ------------------------------------------------------------------------------------
 
-def evaluate_run(trace, sources: tuple[tuple[str, str], ...] = ()) -> list[dict]:
+def evaluate_run(trace: Trace, sources: tuple[tuple[str, str], ...] = ()) -> list[dict]:
     """The suite's specs and the user's (``sources``: (path, text) pairs) on one run, as
     JSON-able results (stl.SpecResult.as_dict; rebuilt by SpecResult.from_dict)."""
     specs = list(SUITE_SPECS) + list(_specs_of(tuple(sources)))
@@ -156,7 +164,8 @@ def _stl_details(rs: list[stl.SpecResult]) -> list[dict]:
 
 # --- verdicts -----------------------------------------------------------------------------------------
 
-def merge(verdicts: list[Verdict], tasks: dict, expected=("task1", "task2", "task3")) -> list[Verdict]:
+def merge(verdicts: list[Verdict], tasks: dict, expected: Sequence[str] = ("task1", "task2", "task3")
+          ) -> list[Verdict]:
     """The verdicts with the STL evaluation made authoritative for the requirements the suite's
     spec file states (the Python figures' status is the cross-check: a difference is an error),
     and the ``robustness`` of each. ``tasks``: the run summaries (with their ``stl`` results);
@@ -194,7 +203,7 @@ def _rho(r: stl.SpecResult) -> str:
 
 
 def spec_verdicts(specs: list[stl.Spec], tasks: dict, evidence: dict | None = None,
-                  expected=("task1", "task2", "task3"), unmatched: str = "error") -> list[Verdict]:
+                  expected: Sequence[str] = ("task1", "task2", "task3"), unmatched: str = "error") -> list[Verdict]:
     """One verdict per requirement of ``specs`` from the STL results alone (the user's
     requirements in jetcub verify; every requirement in jetcub monitor). ``tasks``: run
     summaries with their ``stl`` results; ``expected``: the runs there should be; ``unmatched``:

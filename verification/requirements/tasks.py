@@ -12,6 +12,7 @@ Figure.as_dict() list, ``diverged``, ``simulated_s``); ``traces`` maps it to its
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -276,7 +277,7 @@ def check_rank_and_sv(traces: dict, evidence: dict) -> list[Verdict]:
         if rid == "RANK-A-BBAR":
             mins = ", ".join(f"{n} {d['min']:.3g}" for n, d in per_task.items())
             measured = f"smallest σ6/σ1 of [A B̄] per task: {mins} (bound {RANK_TOL:g})"
-            details = {"per_task_min_ratio": {n: d["min"] for n, d in per_task.items()}}
+            details: dict[str, Any] = {"per_task_min_ratio": {n: d["min"] for n, d in per_task.items()}}
         else:
             means = "; ".join(f"{n} [{', '.join(f'{x:.2f}' for x in d['mean'])}]" for n, d in per_task.items())
             measured = (f"smallest σ3 {worst:.3g} (bound {SV3_MIN:g}); means {means} vs the paper's "

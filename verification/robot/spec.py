@@ -18,6 +18,7 @@ import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -142,7 +143,7 @@ DEFAULT_JETS: tuple[JetSpec, ...] = (
 )
 
 
-def _vector3(owner: str, field_name: str, v, unit: str) -> tuple[float, float, float]:
+def _vector3(owner: str, field_name: str, v: object, unit: str) -> tuple[float, float, float]:
     """3 finite numbers as a tuple of floats, else ValueError naming ``owner`` and the field."""
     try:
         arr = np.asarray(v, dtype=float)
@@ -150,7 +151,8 @@ def _vector3(owner: str, field_name: str, v, unit: str) -> tuple[float, float, f
         arr = None
     if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{owner}: field '{field_name}' = {v!r}; expected 3 finite numbers [{unit}]")
-    return tuple(float(x) for x in arr)
+    x, y, z = (float(c) for c in arr)
+    return x, y, z
 
 
 @dataclass(frozen=True)
@@ -349,7 +351,7 @@ def spec_from_toml(path: str | os.PathLike) -> RobotSpec:
         bad = set(overrides) - fields
         if bad:
             raise ValueError(f"{path}: jets.{name}: unknown fields {sorted(bad)}; expected some of {sorted(fields)}")
-        cleaned = {k: (tuple(v) if isinstance(v, list) else v) for k, v in overrides.items()}
+        cleaned: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in overrides.items()}
         jets[name] = dataclasses.replace(jets[name], **cleaned)
     home = dict(HOME_POSTURE)
     for k, v in data.get("home", {}).items():

@@ -41,6 +41,7 @@ import hashlib
 import json
 import os
 import xml.etree.ElementTree as ET
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +54,7 @@ from verification.robot.spec import (
     FIXED_JOINTS,
     KEPT_FRAMES,
     SOURCE_MODEL,
+    JetSpec,
     ModelPerturbation,
     RobotSpec,
 )
@@ -77,12 +79,28 @@ def _origin(joint: ET.Element) -> np.ndarray:
     return X
 
 
-def _num(x) -> str:
+def _find(el: ET.Element, path: str) -> ET.Element:
+    """The sub-element ``path`` of ``el``; a ValueError naming both if the URDF lacks it."""
+    found = el.find(path)
+    if found is None:
+        raise ValueError(f"URDF <{el.tag} name={el.get('name')!r}>: no <{path}>; expected one")
+    return found
+
+
+def _attr(el: ET.Element, key: str) -> str:
+    """The attribute ``key`` of ``el``; a ValueError naming both if the URDF lacks it."""
+    value = el.get(key)
+    if value is None:
+        raise ValueError(f"URDF <{el.tag} name={el.get('name')!r}>: no attribute {key!r}; expected one")
+    return value
+
+
+def _num(x: float) -> str:
     """Shortest round-trip text of a number (``repr`` of a Python float, never ``np.float64(...)``)."""
     return repr(float(x))
 
 
-def _fmt(v) -> str:
+def _fmt(v: Iterable[float]) -> str:
     return " ".join(_num(x) for x in v)
 
 
@@ -90,14 +108,14 @@ def generate_urdf_text(spec: RobotSpec, source_text: str) -> str:
     """Return the generated URDF (a string) for ``spec`` from the source URDF text (the steps of
     the module docstring, in order)."""
     root = ET.fromstring(source_text)
-    links = {link.get("name"): link for link in root.findall("link")}
+    links = {_attr(link, "name"): link for link in root.findall("link")}
     joints = root.findall("joint")
-    parent_of = {j.find("child").get("link"): j for j in joints}
+    parent_of = {_attr(_find(j, "child"), "link"): j for j in joints}
     children: dict[str, list[str]] = {}
     for j in joints:
-        children.setdefault(j.find("parent").get("link"), []).append(j.find("child").get("link"))
+        children.setdefault(_attr(_find(j, "parent"), "link"), []).append(_attr(_find(j, "child"), "link"))
 
-    revolute = {j.get("name") for j in joints if j.get("type") in ("revolute", "continuous", "prismatic")}
+    revolute = {_attr(j, "name") for j in joints if j.get("type") in ("revolute", "continuous", "prismatic")}
     expected = set(CONTROLLED_JOINTS) | set(FIXED_JOINTS)
     if revolute != expected:
         raise ValueError(f"source URDF {SOURCE_MODEL}: movable joints {sorted(revolute ^ expected)} "
@@ -116,7 +134,8 @@ def generate_urdf_text(spec: RobotSpec, source_text: str) -> str:
         '; do not edit -->\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
-def _jet_mounts(spec: RobotSpec, links: dict, parent_of: dict) -> list[tuple]:
+def _jet_mounts(spec: RobotSpec, links: dict[str, ET.Element],
+                parent_of: dict[str, ET.Element]) -> list[tuple[JetSpec, str, np.ndarray]]:
     """(jet, massive ancestor link, pose of the jet frame in that link) per jet: a jet's parent
     frame resolved to its massive ancestor (through fixed joints), the jet's pose composed, and
     (step 5) its mount perturbation applied."""
@@ -129,7 +148,7 @@ def _jet_mounts(spec: RobotSpec, links: dict, parent_of: dict) -> list[tuple]:
             if j.get("type") != "fixed":
                 raise ValueError(f"JetSpec: parent_frame {frame!r} is massless and not rigidly attached")
             X = _origin(j) @ X
-            frame = j.find("parent").get("link")
+            frame = _attr(_find(j, "parent"), "link")
         return frame, X
 
     pert = spec.perturbation
@@ -148,7 +167,7 @@ def _jet_mounts(spec: RobotSpec, links: dict, parent_of: dict) -> list[tuple]:
     return mounts
 
 
-def _freeze_and_strip(root: ET.Element, joints: list, links: dict) -> None:
+def _freeze_and_strip(root: ET.Element, joints: list[ET.Element], links: dict[str, ET.Element]) -> None:
     """1. neck and wrist pitch/yaw frozen at 0 (a revolute joint at 0 is its origin transform);
     2. visuals, collisions, gazebo and sensor tags and joint damping/friction stripped (DART would
     apply the URDF's joint damping, pinocchio ignores it; eq. (9) assumes none)."""
@@ -170,7 +189,8 @@ def _freeze_and_strip(root: ET.Element, joints: list, links: dict) -> None:
                 link.remove(e)
 
 
-def _remove_massless_leaves(root: ET.Element, links: dict, parent_of: dict, children: dict) -> None:
+def _remove_massless_leaves(root: ET.Element, links: dict[str, ET.Element], parent_of: dict[str, ET.Element],
+                            children: dict[str, list[str]]) -> None:
     """3. massless leaf links removed (iteratively: a parent may become a massless leaf), except
     KEPT_FRAMES."""
     changed = True
@@ -182,12 +202,12 @@ def _remove_massless_leaves(root: ET.Element, links: dict, parent_of: dict, chil
                 j = parent_of.pop(name)
                 root.remove(link)
                 root.remove(j)
-                children[j.find("parent").get("link")].remove(name)
+                children[_attr(_find(j, "parent"), "link")].remove(name)
                 del links[name]
                 changed = True
 
 
-def _add_jets(root: ET.Element, spec: RobotSpec, jet_mounts: list[tuple]) -> ET.Element:
+def _add_jets(root: ET.Element, spec: RobotSpec, jet_mounts: list[tuple[JetSpec, str, np.ndarray]]) -> ET.Element:
     """4. each jet a fixed link with its mass and cylinder inertia; the <jetcub> extension (jets and
     home posture), returned."""
     ext = ET.SubElement(root, "jetcub", {"version": "1", "source": SOURCE_MODEL})
@@ -220,7 +240,7 @@ def _add_jets(root: ET.Element, spec: RobotSpec, jet_mounts: list[tuple]) -> ET.
 def _perturb(root: ET.Element, ext: ET.Element, pert: ModelPerturbation) -> None:
     """Step 5 on the generated tree: masses and inertias scaled, link CoMs moved (the jets' mounts
     were moved in step 4); the <jetcub> extension records the jets' new masses and the perturbation."""
-    links = {l.get("name"): l for l in root.findall("link") if l.find("inertial") is not None}
+    links = {_attr(l, "name"): l for l in root.findall("link") if l.find("inertial") is not None}
     unknown = [lp.link for lp in pert.links if lp.link not in links]
     if unknown:
         raise ValueError(f"ModelPerturbation: field 'links' names {unknown}; expected links with mass of the "
@@ -228,12 +248,12 @@ def _perturb(root: ET.Element, ext: ET.Element, pert: ModelPerturbation) -> None
     f_mass, f_inertia = pert.mass_factor, pert.mass_factor * pert.inertia_scale
     offsets = {lp.link: np.asarray(lp.com_offset) for lp in pert.links}
     for name, link in links.items():
-        inertial = link.find("inertial")
+        inertial = _find(link, "inertial")
         if f_mass != 1.0:
-            mass = inertial.find("mass")
-            mass.set("value", _num(float(mass.get("value")) * f_mass))
+            mass = _find(inertial, "mass")
+            mass.set("value", _num(float(_attr(mass, "value")) * f_mass))
         if f_inertia != 1.0:
-            inertia = inertial.find("inertia")
+            inertia = _find(inertial, "inertia")
             for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
                 inertia.set(key, _num(float(inertia.get(key, "0")) * f_inertia))
         if name in offsets:  # the inertial origin is in the link frame
@@ -243,7 +263,7 @@ def _perturb(root: ET.Element, ext: ET.Element, pert: ModelPerturbation) -> None
             xyz = np.array([float(x) for x in origin.get("xyz", "0 0 0").split()])
             origin.set("xyz", _fmt(xyz + offsets[name]))
     for e in ext.findall("jet"):
-        e.set("mass", _num(float(links[e.get("link")].find("inertial/mass").get("value"))))
+        e.set("mass", _num(float(_attr(_find(links[_attr(e, "link")], "inertial/mass"), "value"))))
     ET.SubElement(ext, "perturbation", {"json": json.dumps(dataclasses.asdict(pert), sort_keys=True)})
 
 

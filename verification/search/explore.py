@@ -43,8 +43,10 @@ import math
 import shlex
 import sys
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -57,6 +59,10 @@ from verification.lemma1.model import ReducedCase, simulate
 from verification.requirements.registry import RANK_TOL as RANK_RATIO_MIN
 from verification.requirements.registry import SV3_MIN as SV_JW_MIN
 from verification.search.split import MapFn, check_shards, serial_map, shard_seed, shard_sizes
+
+if TYPE_CHECKING:
+    from controller.laws import FlightController
+    from controller.model import RobotModel
 
 PROPERTIES = ("L1-REDUCED", "RANK")
 #: examples per shard (per property) when the caller does not choose the split
@@ -80,7 +86,7 @@ TARGETS = {
 }
 
 
-def python_command(*args) -> str:
+def python_command(*args: object) -> str:
     """A shell command running this interpreter (absolute path) with ``args``, quoted."""
     return " ".join(shlex.quote(str(a)) for a in (sys.executable, *args))
 
@@ -106,10 +112,10 @@ def evaluate_lemma1(case: ReducedCase, horizon: float, sample_dt: float = 0.02) 
                 passed=not viol)
 
 
-_CTRL = {}
+_CTRL: dict[str, Any] = {}
 
 
-def _controller():
+def _controller() -> tuple[RobotModel, FlightController]:
     """The robot model and a task-based FlightController (created once per process)."""
     if not _CTRL:
         from controller.laws import FlightController
@@ -125,7 +131,7 @@ def _controller():
 def evaluate_rank(state: dict) -> dict:
     """σ_6/σ_1 of [A B̄] (``Diagnostics.sv_A_B``) and σ(J̄_ω^s) (``Diagnostics.sv_Jw``) at a state
     (dict of ``Measurement`` fields), from one step of the task-based FlightController."""
-    from controller.laws import Measurement, RefPoint
+    from controller.signals import Measurement, RefPoint
 
     model, ctrl = _controller()
     st = {k: np.asarray(v, dtype=float) for k, v in state.items()}
@@ -175,7 +181,7 @@ class ExploreShard:
         return f"{self.prop} search {self.index + 1}/{self.n_shards} ({self.n_examples} examples)"
 
 
-def plan_explore(n_examples: int, seed: int | None = 0, horizon: float = 2.0, properties=PROPERTIES,
+def plan_explore(n_examples: int, seed: int | None = 0, horizon: float = 2.0, properties: Sequence[str] = PROPERTIES,
                  database: str | Path | None = None, shards: int | None = None) -> list[ExploreShard]:
     """The shards of an exploration: for each property, ``n_examples`` split over ``shards``
     searches (default from the budget); ``database``: the directory under which each shard keeps
@@ -213,7 +219,7 @@ def explore_shard(shard: ExploreShard) -> dict:
                    suppress_health_check=list(HealthCheck))
     records: list[dict] = []
 
-    def decorate(fn):
+    def decorate(fn: Callable[[], None]) -> Callable[[], None]:
         return hseed(shard.seed)(fn) if shard.seed is not None else fn
 
     if shard.prop == "L1-REDUCED":
@@ -246,7 +252,8 @@ def explore_shard(shard: ExploreShard) -> dict:
                 seconds=time.perf_counter() - t0)
 
 
-def merge_explore(out_dir, plan: list[ExploreShard], results: list[dict], n_examples: int, seed) -> dict:
+def merge_explore(out_dir: str | Path, plan: list[ExploreShard], results: list[dict], n_examples: int,
+                  seed: int | None) -> dict:
     """Merge the shards' results (property by property, shards in order), write ``cases.jsonl`` and
     ``summary.json`` under ``out_dir`` and return the summary."""
     out = Path(out_dir).resolve()
@@ -255,10 +262,12 @@ def merge_explore(out_dir, plan: list[ExploreShard], results: list[dict], n_exam
     properties = tuple(dict.fromkeys(s.prop for s in plan))
     horizon, database = plan[0].horizon, plan[0].database is not None
     lines: list[str] = []
-    summary = dict(n_examples=n_examples, seed=seed, horizon_s=horizon, cases=str(cases_path), database=database,
-                   shards=plan[0].n_shards, command=None, properties={})
+    summary: dict[str, Any] = dict(n_examples=n_examples, seed=seed, horizon_s=horizon, cases=str(cases_path),
+                                   database=database, shards=plan[0].n_shards, command=None, properties={})
     for prop in properties:
-        worst, by_target, n = None, {}, 0
+        worst: dict[str, Any] | None = None
+        by_target: dict[str, dict[str, Any]] = {}
+        n = 0
         statuses, errors = [], []
         for shard, res in zip(plan, results):
             if shard.prop != prop:
@@ -307,8 +316,8 @@ def merge_explore(out_dir, plan: list[ExploreShard], results: list[dict], n_exam
     return summary
 
 
-def run_explore(n_examples: int, out_dir, seed: int | None = 0, horizon: float = 2.0,
-                properties=PROPERTIES, database: bool = True, *, map_fn: MapFn | None = None,
+def run_explore(n_examples: int, out_dir: str | Path, seed: int | None = 0, horizon: float = 2.0,
+                properties: Sequence[str] = PROPERTIES, database: bool = True, *, map_fn: MapFn | None = None,
                 shards: int | None = None) -> dict:
     """Explore ``properties`` with ``n_examples`` hypothesis examples each, split into ``shards``
     searches per property run through ``map_fn`` (default: in this process); write
@@ -341,7 +350,7 @@ def worst_cases(summary: dict) -> list[dict]:
     return out
 
 
-def _run(test) -> dict:
+def _run(test: Callable[[], None]) -> dict:
     """Run a hypothesis test; a falsified property (its assertion failed, after shrinking) is
     reported as ``fail``, an exception of the checker itself as ``error`` — never as a failure."""
     try:
@@ -353,7 +362,7 @@ def _run(test) -> dict:
         return dict(falsified=False, status="error", error=f"{type(e).__name__}: {e}"[:2000])
 
 
-def read_case_line(cases_path, line: int) -> dict:
+def read_case_line(cases_path: str | Path, line: int) -> dict:
     """The JSON record on line ``line`` (1-based) of a cases .jsonl file (explore's or falsify's)."""
     with Path(cases_path).open() as f:
         for k, text in enumerate(f, start=1):
@@ -362,7 +371,7 @@ def read_case_line(cases_path, line: int) -> dict:
     raise ValueError(f"{cases_path}: no line {line}")
 
 
-def replay(cases_path, line: int) -> dict:
+def replay(cases_path: str | Path, line: int) -> dict:
     """Re-evaluate the case on line ``line`` (1-based, its ``index``) of a cases.jsonl."""
     rec = read_case_line(cases_path, line)
     if rec["property"] == "L1-REDUCED":

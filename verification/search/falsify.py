@@ -41,8 +41,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from reports.atomic import atomic_write_text
 from verification.search.explore import python_command, read_case_line
@@ -50,6 +52,13 @@ from verification.search.falsify_case import MAX_OFFSET, evaluate_case
 from verification.search.falsify_search import FalsifyShard, falsify_shard, measure, target_table
 from verification.search.robustness import StlTarget, rho_value
 from verification.search.split import MapFn, check_shards, serial_map, shard_seed, shard_sizes
+
+if TYPE_CHECKING:
+    from reports.trace import Trace
+    from verification.search.explore import ExploreShard
+
+#: a controller FMU file
+FmuPath = str | os.PathLike[str]
 
 #: budgets of :func:`exploration_bundle`: (reduced-loop explore examples per property, falsify examples)
 QUICK_BUDGET = (8, 12)
@@ -67,7 +76,7 @@ ENGINES = ("hypothesis", "psy-taliro")
 # ---------------------------------------------------------------------------------------------
 
 
-def _better(sense: str, value, best) -> bool:
+def _better(sense: str, value: float | None, best: float | None) -> bool:
     if value is None:
         return False
     if best is None:
@@ -75,7 +84,7 @@ def _better(sense: str, value, best) -> bool:
     return value > best if sense == "max" else value < best
 
 
-def plan_falsify(n_cases: int, seed: int | None = 0, horizon: float = 2.0, controller_fmu=None,
+def plan_falsify(n_cases: int, seed: int | None = 0, horizon: float = 2.0, controller_fmu: FmuPath | None = None,
                  max_offset: float = MAX_OFFSET, *, shards: int | None = None, stl: StlTarget | None = None,
                  reference: str = "hover", engine: str = "hypothesis") -> list[FalsifyShard]:
     """The shards of a falsification of ``n_cases`` closed-loop runs (see the module docstring);
@@ -99,7 +108,7 @@ def plan_falsify(n_cases: int, seed: int | None = 0, horizon: float = 2.0, contr
             for i, n in enumerate(shard_sizes(n_cases, k))]
 
 
-def run_shard(shard) -> dict:
+def run_shard(shard: FalsifyShard | ExploreShard) -> dict:
     """Run one shard of either search (a falsification or an exploration shard): the function the
     executors map."""
     if isinstance(shard, FalsifyShard):
@@ -109,7 +118,7 @@ def run_shard(shard) -> dict:
     return explore_shard(shard)
 
 
-def fly_worst(job: tuple) -> tuple:
+def fly_worst(job: tuple[dict, StlTarget | None]) -> tuple[dict, Trace]:
     """(measures, Trace with every link) of one case: ``job`` = (inputs, StlTarget or None)."""
     inputs, stl = job
     return evaluate_case(inputs, record_links=True, stl=stl)
@@ -119,9 +128,9 @@ def _replay_command(cases_path: Path, line: int) -> str:
     return python_command("-m", "verification.cli", "falsify", "replay", cases_path, "--line", line)
 
 
-def _run_command(plan: list[FalsifyShard], out: Path, seed) -> str:
+def _run_command(plan: list[FalsifyShard], out: Path, seed: int | None) -> str:
     s = plan[0]
-    args = ["-m", "verification.cli", "falsify", "--cases", sum(x.n_cases for x in plan), "--out", out,
+    args: list[object] = ["-m", "verification.cli", "falsify", "--cases", sum(x.n_cases for x in plan), "--out", out,
             "--horizon", repr(s.horizon), "--shards", s.n_shards]
     args += ["--seed", seed] if seed is not None else ["--no-seed"]
     if s.max_offset != MAX_OFFSET:
@@ -137,8 +146,8 @@ def _run_command(plan: list[FalsifyShard], out: Path, seed) -> str:
     return python_command(*args)
 
 
-def merge_falsify(out_dir, plan: list[FalsifyShard], results: list[dict], seed, *, map_fn: MapFn | None = None,
-                  quick: bool = False, t0: float | None = None) -> dict:
+def merge_falsify(out_dir: str | Path, plan: list[FalsifyShard], results: list[dict], seed: int | None, *,
+                  map_fn: MapFn | None = None, quick: bool = False, t0: float | None = None) -> dict:
     """Merge the shards' results (in shard order; a worst case is replaced only by a strictly worse
     one), write ``falsify_cases.jsonl``, fly the worst cases again with every link (through
     ``map_fn``) and save their Traces, write ``falsify_summary.json``; return the summary."""
@@ -148,7 +157,7 @@ def merge_falsify(out_dir, plan: list[FalsifyShard], results: list[dict], seed, 
     cases_path = out / "falsify_cases.jsonl"
     stl = plan[0].stl
     targets = target_table(stl)
-    records = []
+    records: list[dict[str, Any]] = []
     for shard, res in zip(plan, results):
         for r in res["records"]:
             k = len(records) + 1
@@ -158,7 +167,7 @@ def merge_falsify(out_dir, plan: list[FalsifyShard], results: list[dict], seed, 
                 rec["stl"] = {"spec": stl.spec, "requirements": list(stl.requirements)}
             records.append(rec)
     atomic_write_text(cases_path, "".join(json.dumps(r) + "\n" for r in records))
-    worst: dict = {}
+    worst: dict[str, dict[str, Any]] = {}
     for rec in records:
         for key, (_, _, sense, _, _) in targets.items():
             if _better(sense, measure(rec["measures"], key), worst.get(key, {}).get("value")):
@@ -222,7 +231,8 @@ def requirement_summary(records: list[dict], req: str) -> dict:
     return out
 
 
-def run_falsify(n_examples: int, out_dir, seed: int | None = 0, horizon: float = 2.0, controller_fmu=None,
+def run_falsify(n_examples: int, out_dir: str | Path, seed: int | None = 0, horizon: float = 2.0,
+                controller_fmu: FmuPath | None = None,
                 quick: bool = False, max_offset: float = MAX_OFFSET, *, map_fn: MapFn | None = None,
                 shards: int | None = None, stl: StlTarget | None = None, reference: str = "hover",
                 engine: str = "hypothesis") -> dict:
@@ -241,7 +251,7 @@ def run_falsify(n_examples: int, out_dir, seed: int | None = 0, horizon: float =
     return merge_falsify(out_dir, plan, results, seed, map_fn=map_fn, quick=quick, t0=t0)
 
 
-def replay(cases_path, line: int, record_links: bool = True) -> dict:
+def replay(cases_path: str | Path, line: int, record_links: bool = True) -> dict:
     """Re-run the case on line ``line`` (1-based, its ``index``) of a falsify_cases.jsonl (with the
     STL requirements it was measured on: the spec file named in the record)."""
     rec = read_case_line(cases_path, line)
@@ -258,8 +268,9 @@ def replay(cases_path, line: int, record_links: bool = True) -> dict:
 # ---------------------------------------------------------------------------------------------
 
 
-def exploration_bundle(out_dir, quick: bool, seed: int | None = 0, *, jobs: int | None = None,
-                       n_explore: int | None = None, n_falsify: int | None = None, controller_fmu=None,
+def exploration_bundle(out_dir: str | Path, quick: bool, seed: int | None = 0, *, jobs: int | None = None,
+                       n_explore: int | None = None, n_falsify: int | None = None,
+                       controller_fmu: FmuPath | None = None,
                        map_fn: MapFn | None = None, shards: int | None = None) -> dict:
     """The reduced-loop exploration (verification.search.explore: L1-REDUCED and the rank conditions at
     random states, in ``out_dir/explore``) and the closed-loop falsification (:func:`run_falsify`,
@@ -296,7 +307,7 @@ def exploration_bundle(out_dir, quick: bool, seed: int | None = 0, *, jobs: int 
         for line in path.read_text().splitlines():
             text.append(json.dumps(dict(json.loads(line), source=source)))
     atomic_write_text(obs, "\n".join(text) + "\n")
-    args = ["-m", "verification.cli", "falsify", "bundle", "--out", out]
+    args: list[object] = ["-m", "verification.cli", "falsify", "bundle", "--out", out]
     args += ["--seed", seed] if seed is not None else ["--no-seed"]
     if quick:
         args.append("--quick")
@@ -317,7 +328,7 @@ def exploration_bundle(out_dir, quick: bool, seed: int | None = 0, *, jobs: int 
     return summary
 
 
-def exploration_traces(out_dir) -> dict[str, str]:
+def exploration_traces(out_dir: str | Path) -> dict[str, str]:
     """{trace label: file name relative to ``out_dir``} of the worst cases' Traces named in
     ``out_dir/exploration.json`` (for the results bundle's ``traces``)."""
     out = Path(out_dir)

@@ -33,12 +33,19 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from verification.search.explore import RANK_RATIO_MIN, SV_JW_MIN
 from verification.search.robustness import StlTarget, stl_measures
+
+if TYPE_CHECKING:
+    from controller.model import RobotModel
+    from reports.trace import Trace
 
 #: largest initial attitude offset of the search [rad]
 MAX_OFFSET = math.radians(30.0)
@@ -61,10 +68,10 @@ TARGETS = {
 }
 
 
-_MODEL = {}
+_MODEL: dict[str, Any] = {}
 
 
-def _urdf_and_model():
+def _urdf_and_model() -> tuple[Path, RobotModel]:
     if not _MODEL:
         from controller.model import RobotModel
         from verification.robot.urdf import urdf_path
@@ -74,8 +81,8 @@ def _urdf_and_model():
     return _MODEL["urdf"], _MODEL["model"]
 
 
-def case_inputs(axis, angle: float, c0: float, c1: float, horizon: float = 2.0, controller_fmu=None,
-                reference: str = "hover") -> dict:
+def case_inputs(axis: ArrayLike, angle: float, c0: float, c1: float, horizon: float = 2.0,
+                controller_fmu: str | os.PathLike[str] | None = None, reference: str = "hover") -> dict:
     """The JSON-able inputs of one case: offset ``axis`` (unit 3-vector, frame I) and ``angle``
     [rad], gains c0, c1 [1/s], ``horizon`` [s], loop (``direct`` or ``fmu`` with its path), the
     scenario flown (``reference``, one of SCENARIOS).
@@ -95,7 +102,7 @@ def start_attitude(inputs: dict, I_R_d: np.ndarray) -> np.ndarray:
     return axis_angle_to_R(np.asarray(inputs["axis"], dtype=float), inputs["angle_rad"]) @ I_R_d
 
 
-def run_case(inputs: dict, record_links: bool = True):
+def run_case(inputs: dict, record_links: bool = True) -> Trace:
     """Fly one case; returns its Trace (meta['falsify_inputs'] = inputs)."""
     from controller.params import ControllerParams
     from controller.references import make_reference
@@ -119,12 +126,12 @@ def run_case(inputs: dict, record_links: bool = True):
     return annotate(trace)
 
 
-def _num(x) -> float | None:
+def _num(x: float) -> float | None:
     x = float(x)
     return x if math.isfinite(x) else None
 
 
-def closed_loop_measures(trace) -> dict:
+def closed_loop_measures(trace: Trace) -> dict:
     """The measures of one closed-loop Trace (JSON-able; non-finite numbers are None)."""
     from verification.lemma1.sampled import lemma1_steps
 
@@ -145,7 +152,7 @@ def closed_loop_measures(trace) -> dict:
     qp_failures = int(np.sum(np.asarray(trace["qp_status"]) != 0))
     qp_it = np.asarray(trace["qp_iterations"])
     overshoot = float(np.nanmax(rot) - rot[0])
-    m = dict(
+    m: dict[str, Any] = dict(
         lemma1_margin=None if i_hold is None else _num(excess[i_hold]),
         lemma1_margin_t=None if i_hold is None else float(L.t[i_hold]),
         n_steps=int(L.t.size), n_hold=int(hold.sum()), n_informative=int(L.informative.sum()),
@@ -167,7 +174,7 @@ def closed_loop_measures(trace) -> dict:
     return json.loads(json.dumps(m))  # plain JSON types, exactly as a replay reads them back
 
 
-def evaluate_case(inputs: dict, record_links: bool = True, stl: StlTarget | None = None):
+def evaluate_case(inputs: dict, record_links: bool = True, stl: StlTarget | None = None) -> tuple[dict, Trace]:
     """(measures, Trace) of one case; with ``stl`` the measures carry ρ of its requirements
     (``measures["stl"]``, :func:`verification.search.robustness.stl_measures`)."""
     trace = run_case(inputs, record_links)

@@ -116,8 +116,8 @@ def _psy_taliro_search(shard: FalsifyShard) -> list[dict]:
     (cases.unit_vector_from's map), the angle and the gains, minimising min over the requirements
     of ρ (clipped to ±1e12); exactly ``n_cases`` runs."""
     try:
-        import staliro
-        from staliro.optimizers import DualAnnealing
+        import staliro  # type: ignore[import-not-found]  # optional (psy-taliro), no stubs
+        from staliro.optimizers import DualAnnealing  # type: ignore[import-not-found]
     except ImportError as exc:
         raise RuntimeError("--engine psy-taliro needs the psy-taliro package (pip install psy-taliro)") from exc
     from verification.lemma1.cases import GAIN_RANGE, unit_vector_from

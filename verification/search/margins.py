@@ -33,10 +33,15 @@ import time
 import traceback
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from verification.loops.imperfections import BY_NAME, FLAMEOUT, loop_config, spec_text
+
+if TYPE_CHECKING:
+    from reports.trace import Trace
+    from verification.requirements.figures import Figure
 
 #: the paper's figures of each task (verification.requirements.figures) and the requirement each belongs to
 TASK_FIGURES = {
@@ -101,10 +106,11 @@ class MarginSearch:
         if self._phase == "grid":
             return [x for x in self.grid_points if x not in self.seen]
         if self._phase == "bisect":
+            assert self._lo is not None and self._up is not None  # set when the bisection starts
             return [0.5 * (self._lo + self._up)]
         return []
 
-    def observe(self, x: float, passed: bool | None, info=None) -> None:
+    def observe(self, x: float, passed: bool | None, info: Any = None) -> None:
         """The verdict at magnitude x: True (meets its figures), False, or None (the run raised)."""
         self.seen[float(x)] = (passed, info)
         if passed is None:
@@ -120,6 +126,7 @@ class MarginSearch:
             self._lo, self._up = self.grid_points[j - 1], self.grid_points[j]
             self._phase = "bisect" if self._up - self._lo > self.tol else "done"
         elif self._phase == "bisect":
+            assert self._lo is not None and self._up is not None  # set when the bisection starts
             if passed:
                 self._lo = float(x)
             else:
@@ -207,11 +214,12 @@ class MarginJob:
         return spec_text(dict(self.imperfection))
 
 
-def make_job(scenario: str, controller: str, imperfection: dict, duration=None, seed: int = 0, group="margin",
-             key="", save=None, stop_on=()) -> MarginJob:
+def make_job(scenario: str, controller: str, imperfection: dict[str, Any], duration: float | None = None,
+             seed: int = 0, group: str = "margin", key: str = "", save: str | None = None,
+             stop_on: Iterable[str] = ()) -> MarginJob:
     """A :class:`MarginJob` with the imperfection in canonical form (sorted, zero magnitudes dropped,
     integer axes as floats of their integer: the same run has the same job)."""
-    items = []
+    items: list[tuple[str, tuple[str, float] | float]] = []
     for k, v in sorted(imperfection.items()):
         if k == FLAMEOUT:
             items.append((k, (str(v[0]), float(v[1]))))
@@ -222,7 +230,7 @@ def make_job(scenario: str, controller: str, imperfection: dict, duration=None, 
     return MarginJob(scenario, controller, tuple(items), duration, seed, save, group, key, stop)
 
 
-def _stopper(job: MarginJob):
+def _stopper(job: MarginJob) -> Callable[[Trace], str | None] | None:
     """The ``stop`` callback of :func:`fly` for ``job.stop_on``: the same comparisons as the
     figures (verification.requirements.figures) and the stability (campaign summaries) make."""
     if not job.stop_on:
@@ -233,7 +241,7 @@ def _stopper(job: MarginJob):
 
     want = set(job.stop_on)
 
-    def stop(trace) -> str | None:
+    def stop(trace: Trace) -> str | None:
         rows = trace.rows
         t = float(rows["t"][-1])
         e = float(np.linalg.norm(np.asarray(rows["com_error"][-1:], dtype=float), axis=1)[0])  # as the figure does
@@ -268,7 +276,7 @@ def replay_command(job: MarginJob) -> str:
     return " ".join(parts + ["--out", "out/replay"])
 
 
-def fly(job: MarginJob, record_links: bool = False, full: bool = False):
+def fly(job: MarginJob, record_links: bool = False, full: bool = False) -> Trace:
     """The Trace of ``job`` (the loop of verification.loops.closed_loop with its imperfection);
     ``full``: fly to the end even where ``job.stop_on`` would stop it (a replay)."""
     from controller.params import ControllerParams
@@ -303,7 +311,7 @@ def run_margin_job(job: MarginJob) -> dict:
                 replay=replay_command(job))
 
 
-def summarize_run(trace) -> dict:
+def summarize_run(trace: Trace) -> dict[str, Any]:
     """A run's figures (id, status, measured, bound, unit, first failure time ``first_t`` [s],
     requirement), stability (the suite's definition, verification.requirements.campaigns),
     ``bounded_until`` [s] (the first time the rotation error reaches 90°, the CoM error 1 m or the
@@ -327,7 +335,7 @@ def summarize_run(trace) -> dict:
     why = "" if stable else ("the plant diverged" if diverged else f"{qp_fail} QP failures" if qp_fail and not i.size
                              else f"left the bounds (rotation error 90°, CoM error 1 m) at t = {bounded_until:.2f} s"
                              if i.size else "incomplete")
-    task = TASK_FIGURES.get(trace.meta.get("scenario"), {})
+    task = TASK_FIGURES.get(trace.meta.get("scenario") or "", {})
     rows = []
     for f in figs:
         rows.append({"id": f.id, "status": f.status, "measured": _num(f.measured), "bound": _num(f.bound),
@@ -342,11 +350,11 @@ def summarize_run(trace) -> dict:
             "com_error_max": _num(float(np.max(com))) if finite and len(t) else None}
 
 
-def _num(x):
+def _num(x: float | None) -> float | None:
     return float(x) if x is not None and math.isfinite(x) else None
 
 
-def _first_t(fig, trace) -> float | None:
+def _first_t(fig: Figure, trace: Trace) -> float | None:
     """When ``fig`` first failed [s]: its first violation for a bound checked per sample; for an
     RMS figure the first time the RMS over its window so far exceeds the bound."""
     from verification.requirements.figures import ATTITUDE_SETTLE, wrapped
@@ -422,7 +430,7 @@ def judge(result: dict, need: Iterable[str]) -> tuple[bool | None, dict]:
     return not failing, info
 
 
-def failing_text(info: dict, unit_scale=None) -> str:
+def failing_text(info: dict[str, Any], unit_scale: object = None) -> str:
     """One line naming what failed: 'TASK1-COM 71.2 mm > 60 mm (from t = 5.2 s)' or 'unstable: ...'."""
     parts = []
     for f in info.get("failing", []):
@@ -434,7 +442,7 @@ def failing_text(info: dict, unit_scale=None) -> str:
     return "; ".join(parts) if parts else (info.get("error") or "")
 
 
-def figure_value(x, unit: str) -> str:
+def figure_value(x: float | None, unit: str) -> str:
     """A figure's value in the unit people read: mm for m, degrees for rad."""
     if x is None:
         return "n/a"

@@ -17,8 +17,14 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from reports.trace import Trace
 
 #: ρ beyond this magnitude is handed to hypothesis' target() clipped (it needs finite scores)
 TARGET_CLIP = 1e12
@@ -36,7 +42,8 @@ class StlTarget:
     requirements: tuple[str, ...]
 
     @classmethod
-    def from_file(cls, path, requirements=None, scenario: str | None = None) -> StlTarget:
+    def from_file(cls, path: str | os.PathLike[str], requirements: Sequence[str] | None = None,
+                  scenario: str | None = None) -> StlTarget:
         """Load and check ``path`` (a SpecError names the file, the line and the problem) and the
         requirement ids (default: every requirement with a non-informational spec); with
         ``scenario``, every requirement must have a non-informational spec applying to it.
@@ -85,7 +92,8 @@ class StlTarget:
             _SPECS[key] = loads_specs(self.text, self.spec)
         return _SPECS[key]
 
-    def specs_of(self, requirement: str, scenario: str) -> list:
+    def specs_of(self, requirement: str, scenario: str | None) -> list:
+        """The non-informational specs of ``requirement`` that apply to ``scenario``."""
         return [s for s in self.specs() if s.requirement == requirement and not s.informational
                 and s.applies_to(scenario)]
 
@@ -94,7 +102,7 @@ class StlTarget:
                 "requirements": list(self.requirements)}
 
 
-def stl_measures(target: StlTarget, trace) -> dict:
+def stl_measures(target: StlTarget, trace: Trace) -> dict:
     """{requirement: {rho, rho_text, status, spec, t_worst, component, unit, reason}} on one Trace:
     ρ(R) as in the module docstring (``rho`` None when not finite or not measured; ``rho_text``
     always says), ``status`` pass / fail / error, ``spec`` the clause attaining ρ."""

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import contextlib
 import math
+from collections.abc import Iterator, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from hypothesis import strategies as st
@@ -37,9 +39,12 @@ from verification.lemma1.cases import (
 from verification.lemma1.checks import REDUCED_MAX_INITIAL
 from verification.lemma1.model import REFERENCES, ReducedCase
 
+if TYPE_CHECKING:
+    from controller.model import RobotModel
+
 
 @contextlib.contextmanager
-def process_independent_draws():
+def process_independent_draws() -> Iterator[None]:
     """Make a seeded Hypothesis search draw the same cases in every process.
 
     Recent Hypothesis releases mix the literal constants of the "local" modules loaded in the process
@@ -72,25 +77,26 @@ def process_independent_draws():
 _unit = st.floats(0.0, 1.0, allow_nan=False)
 
 
-def unit_vectors():
+def unit_vectors() -> st.SearchStrategy[np.ndarray]:
     """Uniform on S² (z uniform in [−1, 1], azimuth uniform)."""
     return st.builds(unit_vector_from, _unit, _unit)
 
 
-def uniform_rotations():
+def uniform_rotations() -> st.SearchStrategy[np.ndarray]:
     """Rotation matrices, Haar-uniform on SO(3)."""
     return st.builds(uniform_rotation_from, _unit, _unit, _unit)
 
 
-def rotations_within(max_angle: float):
+def rotations_within(max_angle: float) -> st.SearchStrategy[np.ndarray]:
     """Rotations exp(θ S(a)) with a uniform axis a and θ in [0, max_angle] [rad] (max_angle ≤ π)."""
     if not 0.0 <= max_angle <= math.pi:
         raise ValueError(f"rotations_within: max_angle = {max_angle!r}; expected a value in [0, pi] rad")
     return st.builds(axis_angle_to_R, unit_vectors(), st.floats(0.0, max_angle, allow_nan=False))
 
 
-def spd_inertias(near: np.ndarray | None = None, scale_range=INERTIA_SCALE_RANGE, max_tilt: float = INERTIA_MAX_TILT,
-                 eig_range=(0.1, 10.0)):
+def spd_inertias(near: np.ndarray | None = None, scale_range: tuple[float, float] = INERTIA_SCALE_RANGE,
+                 max_tilt: float = INERTIA_MAX_TILT,
+                 eig_range: tuple[float, float] = (0.1, 10.0)) -> st.SearchStrategy[np.ndarray]:
     """SPD 3x3 matrices [kg m²]. ``near`` given: its eigenvalues times factors in ``scale_range``,
     its principal axes turned by up to ``max_tilt`` [rad] (the numpy checks' "near the robot's").
     Otherwise: eigenvalues in ``eig_range`` in a Haar-uniform basis."""
@@ -100,7 +106,7 @@ def spd_inertias(near: np.ndarray | None = None, scale_range=INERTIA_SCALE_RANGE
         tilts = st.builds(lambda a, t: a * t, unit_vectors(), st.floats(0.0, max_tilt, allow_nan=False))
         return st.builds(lambda s, t: inertia_near(ref, s, t), scales, tilts)
 
-    def build(lams, R):
+    def build(lams: np.ndarray, R: np.ndarray) -> np.ndarray:
         M = R @ np.diag(lams) @ R.T
         return 0.5 * (M + M.T)
 
@@ -108,13 +114,14 @@ def spd_inertias(near: np.ndarray | None = None, scale_range=INERTIA_SCALE_RANGE
     return st.builds(build, lams, uniform_rotations())
 
 
-def gains(low: float = GAIN_RANGE[0], high: float = GAIN_RANGE[1]):
+def gains(low: float = GAIN_RANGE[0], high: float = GAIN_RANGE[1]) -> st.SearchStrategy[tuple[float, float]]:
     """(c0, c1) with both in [low, high]."""
     g = st.floats(low, high, allow_nan=False)
     return st.tuples(g, g)
 
 
-def postures_near_home(model, max_offset: float = 0.3, margin: float = 0.02):
+def postures_near_home(model: RobotModel, max_offset: float = 0.3,
+                       margin: float = 0.02) -> st.SearchStrategy[np.ndarray]:
     """s = home + δ, |δ_i| ≤ max_offset [rad], clipped into [s_lower + margin, s_upper − margin]."""
     lo, hi, home = model.s_lower + margin, model.s_upper - margin, model.home
     if np.any(home < lo) or np.any(home > hi):
@@ -123,14 +130,14 @@ def postures_near_home(model, max_offset: float = 0.3, margin: float = 0.02):
     return offs.map(lambda d: np.clip(home + np.array(d), lo, hi))
 
 
-def reduced_cases(G_B_I_ref: np.ndarray, max_angle: float = REDUCED_MAX_INITIAL, references=REFERENCES,
-                  omega_max: float = 0.5, hdot_max: float = 1.0):
+def reduced_cases(G_B_I_ref: np.ndarray, max_angle: float = REDUCED_MAX_INITIAL, references: Sequence[str] = REFERENCES,
+                  omega_max: float = 0.5, hdot_max: float = 1.0) -> st.SearchStrategy[ReducedCase]:
     """ReducedCase: I_0 near ``G_B_I_ref``, gains in [30, 75], initial error up to ``max_angle``,
     |ω̃(0)| ≤ omega_max [rad/s], |h̃̇(0)| ≤ hdot_max [N m], a reference among ``references`` (R_d0
     Haar-uniform for ``constant``)."""
 
     @st.composite
-    def build(draw):
+    def build(draw: st.DrawFn) -> ReducedCase:
         ref = draw(st.sampled_from(tuple(references)))
         c0, c1 = draw(gains())
         return ReducedCase(
@@ -142,15 +149,16 @@ def reduced_cases(G_B_I_ref: np.ndarray, max_angle: float = REDUCED_MAX_INITIAL,
     return build()
 
 
-def flight_states(model, max_tilt: float = math.radians(30.0), max_offset: float = 0.3, omega_max: float = 1.0,
-                  ds_max: float = 0.5, thrust_range=(0.3, 0.9)):
-    """A dict of ``controller.laws.Measurement`` fields near home: posture (postures_near_home),
+def flight_states(model: RobotModel, max_tilt: float = math.radians(30.0), max_offset: float = 0.3,
+                  omega_max: float = 1.0, ds_max: float = 0.5,
+                  thrust_range: tuple[float, float] = (0.3, 0.9)) -> st.SearchStrategy[dict[str, np.ndarray]]:
+    """A dict of ``controller.signals.Measurement`` fields near home: posture (postures_near_home),
     base attitude within ``max_tilt`` of level (random yaw included), I_omega_B up to omega_max
     [rad/s], ds up to ds_max [rad/s], I_v_B up to 2 m/s, thrusts T_k in thrust_range·T_max [N]."""
     T_max = np.array([j.T_max for j in model.jets])
 
     @st.composite
-    def build(draw):
+    def build(draw: st.DrawFn) -> dict[str, np.ndarray]:
         yaw = draw(st.floats(-math.pi, math.pi))
         R = axis_angle_to_R(np.array([0.0, 0.0, 1.0]), yaw) @ draw(rotations_within(max_tilt))
         ds = np.array(draw(st.lists(st.floats(-ds_max, ds_max), min_size=model.n, max_size=model.n)))

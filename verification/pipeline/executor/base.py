@@ -99,7 +99,7 @@ class Executor:
     def __enter__(self) -> Self:
         return self.start()
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def describe(self) -> str:
@@ -114,7 +114,9 @@ class Executor:
                 "totals": {k: sum(getattr(c, k) for c in self.campaigns) for k in keys},
                 "campaigns": [c.as_dict() for c in self.campaigns]}
 
-    def _progress_for(self, label: str | None, progress) -> Callable[[CampaignProgress], None] | None:
+    def _progress_for(self, label: str | None,
+                      progress: Callable[[CampaignProgress], None] | bool | None
+                      ) -> Callable[[CampaignProgress], None] | None:
         """The progress callback of one map: ``progress`` (True: a new ProgressLine named ``label``;
         False: none); None: the executor's — a fresh ProgressLine (on the same stream, named
         ``label``) when it is one, so that every campaign gets its own line."""
@@ -189,6 +191,22 @@ class Executor:
         stats = self.stats = CampaignStats(total=len(jobs), label=label or getattr(cb, "label", None) or "campaign")
         self.campaigns.append(stats)
         results: list = [None] * len(jobs)
+        todo = self._reuse_stored(jobs, labels, groups, results, tracker, reusable)
+        if cost is not None:
+            todo.sort(key=lambda it: -cost(it.job))
+        stats.computed = len(todo)
+        tracker.emit()
+        if todo:
+            self._run(fn, todo, self._deliverer(fn, cv, groups, results, tracker), tracker, expected)
+        stats.seconds = time.perf_counter() - t0
+        tracker.emit(finished=True)
+        return results
+
+    def _reuse_stored(self, jobs: list, labels: Sequence[str], groups: dict[str, list[int]], results: list,
+                      tracker: _Tracker, reusable: Callable[[Any, Any], bool] | None) -> list[_Item]:
+        """Fill ``results`` with the stored results of ``groups`` (hash -> job indices) that may be
+        reused; return the groups still to compute, one :class:`_Item` each, in group order."""
+        store, stats = self.store, self.stats
         todo: list[_Item] = []
         for h, idxs in groups.items():
             i0 = idxs[0]
@@ -201,10 +219,13 @@ class Executor:
                 stats.stored += len(idxs)
             else:
                 todo.append(_Item(i0, h, jobs[i0], labels[i0]))
-        if cost is not None:
-            todo.sort(key=lambda it: -cost(it.job))
-        stats.computed = len(todo)
-        tracker.emit()
+        return todo
+
+    def _deliverer(self, fn: Callable, cv: str, groups: dict[str, list[int]], results: list,
+                   tracker: _Tracker) -> Callable[[_Item, dict], None]:
+        """The ``deliver(item, envelope)`` of one map: store the value (unless an error), put it at
+        every index of its group, count it and emit the progress."""
+        store, stats = self.store, self.stats
 
         def deliver(item: _Item, env: dict) -> None:
             if env.get("kind") == "environment":
@@ -234,18 +255,15 @@ class Executor:
             tracker.last = item.label
             tracker.emit()
 
-        if todo:
-            self._run(fn, todo, deliver, tracker, expected)
-        stats.seconds = time.perf_counter() - t0
-        tracker.emit(finished=True)
-        return results
+        return deliver
 
     def _environment(self) -> dict[str, str]:
         """The environment the workers of this map run (store keys, worker checks): read now, as a
         local pool's processes start with this map."""
         return environment_versions()
 
-    def _run(self, fn: Callable, items: list[_Item], deliver, tracker: _Tracker, env: dict) -> None:
+    def _run(self, fn: Callable, items: list[_Item], deliver: Callable[[_Item, dict], None], tracker: _Tracker,
+             env: dict[str, str]) -> None:
         """Run every item; ``deliver(item, envelope)`` each outcome; workers compare their
         environment with ``env`` (the one the store keys are made of)."""
         raise NotImplementedError

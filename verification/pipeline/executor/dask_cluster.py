@@ -7,17 +7,21 @@ import time
 import traceback
 import uuid
 from collections.abc import Callable
-from typing import Self
+from typing import TYPE_CHECKING, Any, Self
 
-from verification.pipeline.executor.base import _TICK, Executor
+from verification.pipeline.executor.base import _TICK, Executor, _Item
 from verification.pipeline.executor.errors import (
     ExecutorError,
     SchedulerLostError,
     SchedulerUnreachableError,
     WorkerEnvironmentError,
 )
+from verification.pipeline.executor.progress import _Tracker
 from verification.pipeline.executor.versions import environment_versions
 from verification.pipeline.executor.worker import _died, _execute
+
+if TYPE_CHECKING:
+    from distributed import Client, Future, LocalCluster
 
 #: Dask settings of the LocalCluster started here: an idle LocalCluster of 2 workers takes ~10 % of a
 #: core with Dask's defaults (statistical profiler at 100 Hz, event-loop ticks every 20 ms, memory
@@ -47,7 +51,7 @@ def _remote_versions() -> Callable[[], dict]:
     return collect
 
 
-def check_worker_versions(client, expected: dict[str, str] | None = None) -> dict[str, dict[str, str]]:
+def check_worker_versions(client: Client, expected: dict[str, str] | None = None) -> dict[str, dict[str, str]]:
     """Collect every worker's :func:`environment_versions` with ``client.run`` and compare it with
     ``expected`` (default: the client's own; only the keys of ``expected`` are compared). Returns
     ``{worker: versions}``; raises :class:`WorkerEnvironmentError` naming each worker and package
@@ -72,13 +76,14 @@ class DaskExecutor(Executor):
 
     name = "dask"
 
-    def __init__(self, scheduler: str | None = None, workers: int = 2, *, connect_timeout: float = 30.0, **kw):
+    def __init__(self, scheduler: str | None = None, workers: int = 2, *, connect_timeout: float = 30.0,
+                 **kw: Any):
         super().__init__(**kw)
         if not isinstance(workers, int) or workers < 1:
             raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
         self.scheduler, self.workers, self.connect_timeout = scheduler, workers, connect_timeout
-        self.client = None
-        self.cluster = None
+        self.client: Client | None = None
+        self.cluster: LocalCluster | None = None
         self._env: dict[str, str] = {}
 
     def describe(self) -> str:
@@ -147,10 +152,11 @@ class DaskExecutor(Executor):
                 except Exception as exc:  # noqa: BLE001 - closing is best effort; say so
                     self.log(f"closing the Dask {type(what).__name__} failed: {type(exc).__name__}: {exc}")
 
-    def _run(self, fn, items, deliver, tracker, env) -> None:
-        from distributed import KilledWorker
-
+    def _run(self, fn: Callable, items: list[_Item], deliver: Callable[[_Item, dict], None], tracker: _Tracker,
+             env: dict[str, str]) -> None:
         client = self.client
+        if client is None:
+            raise ExecutorError("the Dask executor is not started (start() connects it)")
         run = uuid.uuid4().hex[:8]
         topic = f"jetcub-executor-{run}"
         news: queue.Queue = queue.Queue()
@@ -174,15 +180,7 @@ class DaskExecutor(Executor):
                     kind, x = news.get(timeout=_TICK)
                 except queue.Empty:
                     tracker.tick()
-                    if client.status not in ("running", "connecting", "newly-created"):
-                        raise SchedulerLostError(self._lost(f"the Dask client is {client.status}", remaining)) from None
-                    if client.scheduler_info().get("workers"):
-                        no_workers_since = None
-                    elif no_workers_since is None:
-                        no_workers_since = time.monotonic()
-                    elif time.monotonic() - no_workers_since > self.connect_timeout:
-                        raise ExecutorError(self._lost(f"no worker has been connected for {self.connect_timeout:g} s",
-                                                       remaining, head="no Dask worker left")) from None
+                    no_workers_since = self._check_cluster(client, remaining, no_workers_since)
                     continue
                 if kind == "start":
                     if x in by_index and x not in finished:
@@ -198,27 +196,10 @@ class DaskExecutor(Executor):
                     continue
                 remaining.discard(x)
                 finished.add(it.index)
-                if f.status == "finished":
-                    try:
-                        env = f.result()
-                    except Exception as exc:  # the result could not be fetched
-                        raise SchedulerLostError(self._lost(f"fetching a result failed ({type(exc).__name__}: {exc})",
-                                                            remaining | {x})) from exc
-                elif f.status == "error":
-                    exc = f.exception()
-                    if isinstance(exc, KilledWorker):
-                        env = _died(f"the worker running the job died {exc.allowed_failures + 1} times, the last one "
-                                    f"{exc.last_worker.address}: KilledWorker: {exc}", exc.last_worker.address)
-                    else:
-                        tb = "".join(traceback.format_exception(type(exc), exc, f.traceback()))
-                        env = {"ok": False, "kind": "raised", "where": "dask", "pid": None, "traceback": tb,
-                               "message": f"the job could not be run on a Dask worker: {type(exc).__name__}: {exc}"}
-                else:  # cancelled: the scheduler is gone (or dropped the job)
-                    raise SchedulerLostError(self._lost(f"the client's connection ended (a job's future is "
-                                                        f"{f.status!r})", remaining | {x}))
-                if env.get("stuck"):
-                    self._replace_worker(env["where"], it.label)
-                deliver(it, env)
+                outcome = self._outcome(f, x, remaining)
+                if outcome.get("stuck"):
+                    self._replace_worker(client, outcome["where"], it.label)
+                deliver(it, outcome)
         except BaseException:
             live = [f for f, _ in futures.values() if not f.done()]
             if live and client.status == "running":
@@ -233,15 +214,53 @@ class DaskExecutor(Executor):
             except Exception:  # noqa: BLE001, S110 - the client may be gone already
                 pass
 
+    def _check_cluster(self, client: Client, remaining: set, no_workers_since: float | None) -> float | None:
+        """Between results: raise when the client lost its scheduler or no worker has been connected
+        for ``connect_timeout``; return since when no worker is connected (None: some are)."""
+        if client.status not in ("running", "connecting", "newly-created"):
+            raise SchedulerLostError(self._lost(f"the Dask client is {client.status}", remaining)) from None
+        if client.scheduler_info().get("workers"):
+            return None
+        if no_workers_since is None:
+            return time.monotonic()
+        if time.monotonic() - no_workers_since > self.connect_timeout:
+            raise ExecutorError(self._lost(f"no worker has been connected for {self.connect_timeout:g} s",
+                                           remaining, head="no Dask worker left")) from None
+        return no_workers_since
+
+    def _outcome(self, f: Future, x: str, remaining: set) -> dict:
+        """The envelope of the done future ``f`` (key ``x``, just taken off ``remaining``): its
+        result, a died/raised envelope for a job the workers could not run; raises
+        :class:`SchedulerLostError` when the result cannot be had."""
+        from distributed import KilledWorker
+
+        if f.status == "finished":
+            try:
+                return f.result()
+            except Exception as exc:  # the result could not be fetched
+                raise SchedulerLostError(self._lost(f"fetching a result failed ({type(exc).__name__}: {exc})",
+                                                    remaining | {x})) from exc
+        if f.status == "error":
+            err = f.exception()
+            if isinstance(err, KilledWorker):
+                return _died(f"the worker running the job died {err.allowed_failures + 1} times, the last one "
+                             f"{err.last_worker.address}: KilledWorker: {err}", err.last_worker.address)
+            tb = "".join(traceback.format_exception(type(err), err, f.traceback()))
+            return {"ok": False, "kind": "raised", "where": "dask", "pid": None, "traceback": tb,
+                    "message": f"the job could not be run on a Dask worker: {type(err).__name__}: {err}"}
+        # cancelled: the scheduler is gone (or dropped the job)
+        raise SchedulerLostError(self._lost(f"the client's connection ended (a job's future is "
+                                            f"{f.status!r})", remaining | {x}))
+
     def _lost(self, why: str, remaining: set, head: str = "lost the Dask scheduler") -> str:
         where = self.scheduler or "the LocalCluster"
         store = f"; the finished jobs are stored in {self.store.root}, re-run to compute the rest" if self.store else ""
         return f"{head} at {where}: {why}; {len(remaining)} job(s) unfinished{store}"
 
-    def _replace_worker(self, address: str, label: str) -> None:
+    def _replace_worker(self, client: Client, address: str, label: str) -> None:
         """Restart (through its nanny) a worker whose timed-out job's thread could not be stopped."""
         try:
-            status = self.client.restart_workers([address], timeout=60, raise_for_error=False)
+            status = client.restart_workers([address], timeout=60, raise_for_error=False)
             self.log(f"{label}: timed out and stuck; restarted its worker {address}: {status.get(address)}")
         except Exception as exc:  # noqa: BLE001 - e.g. a worker without a nanny
             self.log(f"warning: {label} timed out and is stuck on {address}, which could not be restarted "

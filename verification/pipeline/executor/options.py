@@ -67,11 +67,11 @@ def make_executor(executor: str = "local", scheduler: str | None = None, jobs: i
     if not isinstance(retries, int) or isinstance(retries, bool) or retries < 0:
         raise ExecutorOptionError(f"--retries must be an integer >= 0, got {retries!r}")
     n = jobs or default_jobs()
-    kw = {"timeout": timeout, "retries": retries, "progress": progress, "log": log,
-          "store_dir": None if out_dir is None else Path(out_dir) / ".jobs"}
+    store_dir = None if out_dir is None else Path(out_dir) / ".jobs"
     if executor == "local":
-        return LocalExecutor(n, **kw)
-    return DaskExecutor(scheduler, n, **kw)
+        return LocalExecutor(n, timeout=timeout, retries=retries, progress=progress, log=log, store_dir=store_dir)
+    return DaskExecutor(scheduler, n, timeout=timeout, retries=retries, progress=progress, log=log,
+                        store_dir=store_dir)
 
 
 def _timeout(text: str) -> float | None:

@@ -8,6 +8,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TextIO
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,7 @@ class ProgressLine:
     """Print :class:`CampaignProgress` on ``stream`` (stderr): one line rewritten in place on a TTY
     (at most ``min_interval`` apart), one plain line per finished job otherwise."""
 
-    def __init__(self, stream=None, label: str = "campaign", min_interval: float = 0.2):
+    def __init__(self, stream: TextIO | None = None, label: str = "campaign", min_interval: float = 0.2):
         self.stream = stream if stream is not None else sys.stderr
         self.label, self.min_interval = label, min_interval
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
@@ -70,7 +71,7 @@ class _Tracker:
     def __init__(self, total: int, callback: Callable[[CampaignProgress], None] | None):
         self.total, self.callback = total, callback
         self.done = self.cached = self.failed = 0
-        self.running: set = set()
+        self.running: set[int] = set()
         self.last: str | None = None
         self.t0 = time.perf_counter()
         self._last_tick = 0.0
@@ -91,7 +92,7 @@ class _Tracker:
         if time.perf_counter() - self._last_tick >= 1.0:
             self.emit()
 
-    def started(self, ident) -> None:
+    def started(self, ident: int) -> None:
         if ident not in self.running:
             self.running.add(ident)
             self.emit()

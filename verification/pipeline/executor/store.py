@@ -38,7 +38,7 @@ class ResultStore:
             return False, None
         return True, rec["result"]
 
-    def put(self, h: str, result: Any, **meta) -> Path:
+    def put(self, h: str, result: Any, **meta: Any) -> Path:
         from reports.atomic import atomic_write_bytes
 
         rec = {"format": STORE_FORMAT, "hash": h, **meta, "stored": time.time(), "result": result}

@@ -8,12 +8,15 @@ import hashlib
 import json
 import os
 import platform
+import shlex
 import types
 from collections.abc import Callable
 from importlib import metadata
 from importlib.util import find_spec
 from pathlib import Path
 from typing import Any
+
+from controller import numerics
 
 #: the distributions whose versions must match between the client and every worker
 VERSION_PACKAGES = ("jetcub", "numpy", "dartpy", "pin", "osqp", "scipy", "fmpy", "pythonfmu", "dask", "distributed")
@@ -74,7 +77,23 @@ def environment_versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[p] = "not installed"
     out["jetcub sources"] = source_digest()
+    out[NUMERICS_KEY] = numerics_summary()
     return out
+
+
+#: the key of :func:`environment_versions` that compares the floating-point environment; a worker
+#: that differs was started with other OpenBLAS kernels or numpy dispatch (controller.numerics)
+NUMERICS_KEY = ("floating-point environment (start the worker with the client's "
+                + " ".join(f"{k}={shlex.quote(v)}" for k, v in numerics.pinned_env().items())
+                + ", before numpy is imported)")
+
+
+def numerics_summary() -> str:
+    """One line of :func:`controller.numerics.fingerprint`: what decides this process's rounding."""
+    fp = numerics.fingerprint()
+    libs = ", ".join(fp.get("openblas") or ["no OpenBLAS found"])
+    dispatch = "+".join(fp.get("numpy_dispatch") or ["baseline"])
+    return f"{fp['machine']}; OpenBLAS {libs} (L2 {fp.get('OPENBLAS_L2_SIZE') or 'from the CPU'}); numpy {dispatch}"
 
 
 _WORKER_ENV: dict | None = None

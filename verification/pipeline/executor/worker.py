@@ -11,7 +11,7 @@ import threading
 import time
 import traceback
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 from verification.pipeline.executor.errors import JobTimeout
 from verification.pipeline.executor.versions import _worker_environment
@@ -54,7 +54,7 @@ def _execute(fn: Callable, job: Any, timeout: float | None = None, expected: dic
     t0 = time.perf_counter()
     box: dict = {}
 
-    def call():
+    def call() -> None:
         try:
             box["value"] = fn(job)
         except (Exception, SystemExit) as exc:  # noqa: BLE001 - in the envelope (JobTimeout too); Ctrl-C propagates
@@ -66,15 +66,16 @@ def _execute(fn: Callable, job: Any, timeout: float | None = None, expected: dic
     else:
         th = threading.Thread(target=call, name=f"jetcub-job-{index}", daemon=True)
         th.start()
+        ident = cast(int, th.ident)  # set by start()
         try:
             th.join(timeout)
         except KeyboardInterrupt:  # in this process's main thread (local, 1 worker): stop the job too
-            _async_raise(th.ident, KeyboardInterrupt)
+            _async_raise(ident, KeyboardInterrupt)
             raise
         if th.is_alive():
-            frame = sys._current_frames().get(th.ident)
+            frame = sys._current_frames().get(ident)
             stack = "".join(traceback.format_stack(frame)) if frame is not None else ""
-            _async_raise(th.ident, JobTimeout)
+            _async_raise(ident, JobTimeout)
             th.join(STOP_GRACE)
             stuck = th.is_alive()
             return {"ok": False, "kind": "timeout", "where": where, "pid": pid, "stuck": stuck,
@@ -101,8 +102,10 @@ def error_result(job: Any, message: str, tb: str = "", where: str | None = None)
     try:
         from verification.pipeline.campaign import Job
     except ImportError:  # pragma: no cover - the package is incomplete
-        Job = None
-    if Job is not None and isinstance(job, Job):
+        is_job = False
+    else:
+        is_job = isinstance(job, Job)
+    if is_job:
         out = {"group": job.group, "key": job.key, "scenario": job.scenario, "controller": job.label or job.controller,
                "gains": job.gains}
     out.update(error=message, traceback=tb)

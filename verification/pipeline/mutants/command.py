@@ -21,6 +21,7 @@ catalog, a bad option), 3 the suite did not complete on the unmodified code.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -41,7 +42,7 @@ from verification.pipeline.mutants.runner import (
 EXIT_OK, EXIT_SURVIVOR, EXIT_USAGE, EXIT_ERROR = 0, 1, 2, 3
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("mutants", help="seeded faults: the suite on each, the kill matrix and the mutation score")
     p.add_argument("--quick", action="store_true",
                    help="each run is `jetcub verify --quick` (default: the full verify)")
@@ -74,7 +75,7 @@ def print_summary(doc: dict, out: Path) -> None:
     print(f"wrote {out / 'mutants.json'}, {out / 'report.html'}")
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     try:
         catalog = load_catalog(args.catalog or CATALOG)
         mutants = select(catalog, [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None)

@@ -25,6 +25,7 @@ import argparse
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -139,7 +140,7 @@ def probe(name: str) -> dict[str, np.ndarray]:
 
 
 def run_probes(names: list[str], out: str | Path) -> Path:
-    arrays = {}
+    arrays: dict[str, Any] = {}  # np.savez's **kwds (Any: its stub would match them against allow_pickle)
     for name in names:
         try:
             res = probe(name)

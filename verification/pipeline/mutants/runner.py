@@ -38,10 +38,15 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from verification.pipeline.mutants.catalog import PACKAGES, SOURCE_ROOT, Mutant, apply
+
+if TYPE_CHECKING:
+    from verification.pipeline.executor import Executor
 
 BASELINE = "baseline"
 #: what a suite run keeps in its output folder
@@ -276,7 +281,7 @@ def kill_matrix(baseline: dict, entries: list[dict]) -> dict:
                                      if v["status"] != "pass"}}
 
 
-def subset_suite(runs: dict[str, float], requirements, timeout_s: float = 600.0) -> Suite:
+def subset_suite(runs: dict[str, float], requirements: Sequence[str], timeout_s: float = 600.0) -> Suite:
     """The small suite of :mod:`verification.pipeline.mutants.subset`: ``requirements`` measured
     on the short ``runs`` {scenario: seconds} (for the machinery's own tests)."""
     argv = ["-m", "verification.pipeline.mutants.subset", "--out", "{out}", "--requirements", ",".join(requirements)]
@@ -327,8 +332,8 @@ def _as_result(job: MutantRun, r) -> dict:
             "log": f"the executor reported: {msg}"}
 
 
-def run_campaign(mutants: list[Mutant], suite: Suite, out_dir: str | Path, executor, root: str | Path = SOURCE_ROOT,
-                 note=None) -> dict:
+def run_campaign(mutants: list[Mutant], suite: Suite, out_dir: str | Path, executor: Executor,
+                 root: str | Path = SOURCE_ROOT, note: Callable[[str], None] | None = None) -> dict:
     """The baseline run and one run per mutant on ``executor`` (its ``map``), from one snapshot of
     the packages under ``root``; the mutants.json document (not written: :func:`write_outputs`).
     Raises CatalogError when a mutant does not apply to the snapshot, MutantsError when the

@@ -103,7 +103,8 @@ specs), :func:`robustness_summary` (the worst spec of a requirement across runs:
 ``/robustness/<spec id>``), :meth:`SpecResult.from_dict` (a result back from its JSON form).
 
 Modules: :mod:`.units` (constants, units), :mod:`.formula` (parser, rendering), :mod:`.model`
-(the spec file model), :mod:`.loading` (validation with line-named errors), :mod:`.signals` (the
+(the spec file model), :mod:`.loading` (validation with line-named errors), :mod:`.checking` (its
+checks of signal expressions and formulas: names, units, windows), :mod:`.signals` (the
 run and its derived signals), :mod:`.numpy_eval` and :mod:`.rtamt_eval` (the two evaluators),
 :mod:`.results` (evaluation, statuses), :mod:`.running` (each evaluator alone, running series).
 """

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import re
+from typing import cast
 
 from .units import _CMP, _FLIP, _KEYWORDS, BUILTIN_TIMES, unit_text
 
@@ -38,7 +39,8 @@ _TOKEN = re.compile(r"(?P<num>(?:\d+\.\d*|\.\d+|\d+)(?:[eE][+-]?\d+)?)|(?P<name>
 
 
 def _tokenize(text: str) -> list[tuple[str, object, int]]:
-    out, i = [], 0
+    out: list[tuple[str, object, int]] = []
+    i = 0
     while i < len(text):
         if text[i].isspace():
             i += 1
@@ -46,7 +48,7 @@ def _tokenize(text: str) -> list[tuple[str, object, int]]:
         m = _TOKEN.match(text, i)
         if not m:
             raise _SyntaxError(f"unexpected character {text[i]!r}", i)
-        kind = m.lastgroup
+        kind = cast(str, m.lastgroup)  # every alternative of _TOKEN is a named group
         val = float(m.group()) if kind == "num" else m.group()
         out.append((kind, val, i))
         i = m.end()

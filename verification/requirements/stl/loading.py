@@ -13,22 +13,20 @@ from pathlib import Path
 
 from verification.requirements.figures import SCENARIOS
 
-from .formula import _const_value, _is_formula, _Parser, _render, _syntax_message, _SyntaxError, _typecheck
+from .checking import check_formula, signal_unit
+from .formula import _is_formula, _Parser, _syntax_message, _SyntaxError, _typecheck
 from .model import Constant, SignalDef, Spec, SpecError, SpecFile, _Locator
 from .units import (
     _ANY,
-    _FORMULA_FUNCS,
     _KEYWORDS,
     _SIGNAL_FUNCS,
     BOOL,
     BUILTIN_TIMES,
     CONSTANT_PACKAGES,
     FORMAT,
-    META_UNITS,
     PAPER_SPECS,
     ROW_UNITS,
-    _u_mul,
-    _u_same,
+    Unit,
     _UnitError,
     parse_unit,
     unit_text,
@@ -86,7 +84,8 @@ class _Loader:
         reqs = doc.get("requirement", [])
         if not isinstance(reqs, list) or not reqs:
             self.fail((), "requirement", "file", "no [[requirement]] table: a spec file states at least one")
-        specs, seen = [], set()
+        specs: list[Spec] = []
+        seen: set[str] = set()
         for i, req in enumerate(reqs):
             specs += self.requirement(req, i, sfile, seen)
         return sfile, specs
@@ -181,7 +180,7 @@ class _Loader:
                 self.fail(tp, name, f"signal {name}", "circular definition: " + " -> ".join(stack + [name]))
             sd = out[name]
             try:
-                u = self.signal_unit(sd.node, name, out, consts, lambda n: resolve(n, stack + [name]))
+                u = signal_unit(sd.node, name, out, consts, lambda n: resolve(n, stack + [name]))
             except (_SyntaxError, _UnitError) as exc:
                 msg = exc.message if isinstance(exc, _SyntaxError) else str(exc)
                 pos = exc.pos if isinstance(exc, _SyntaxError) else None
@@ -195,86 +194,6 @@ class _Loader:
         for name in out:
             resolve(name, [])
         return out
-
-    @staticmethod
-    def signal_unit(node, self_name, sigs, consts, dep):
-        """Unit of a signal expression; raises _SyntaxError on an unknown name or function."""
-        k = node.kind
-        if k == "num":
-            return _ANY
-        if k == "name":
-            n = node.value
-            if n in sigs and n != self_name:
-                return dep(n)
-            if n in consts:
-                return consts[n].unit
-            if n in ROW_UNITS:
-                u = ROW_UNITS[n]
-                return None if u is None else parse_unit(u)
-            if n in BUILTIN_TIMES:
-                raise _SyntaxError(f"{n} (a time of the run) is for windows only", node.pos)
-            known = sorted(set(sigs) | set(consts) | set(ROW_UNITS))
-            close = difflib.get_close_matches(n, known, 3)
-            raise _SyntaxError(f"unknown signal {n!r}: not a declared signal, a constant or a Trace row"
-                               + (f" (did you mean {', '.join(close)}?)" if close else ""), node.pos)
-        if k == "index":
-            return _Loader.signal_unit(node.args[0], self_name, sigs, consts, dep)
-        if k == "neg":
-            u = _Loader.signal_unit(node.args[0], self_name, sigs, consts, dep)
-            if u == BOOL:
-                raise _UnitError("a bool signal in arithmetic")
-            return u
-        if k in ("bin", "cmp"):
-            a = _Loader.signal_unit(node.args[0], self_name, sigs, consts, dep)
-            b = _Loader.signal_unit(node.args[1], self_name, sigs, consts, dep)
-            if BOOL in (a, b):
-                if k == "cmp" and {a, b} <= {BOOL, _ANY}:
-                    return BOOL
-                raise _UnitError(f"a bool signal in '{node.value}' (bool signals are +inf/-inf: test them with > 0)")
-            if k == "cmp":
-                _u_same(a, b, f"'{node.value}'")
-                return BOOL
-            if node.value in "+-":
-                return _u_same(a, b, f"'{node.value}'")
-            return _u_mul(a, b, node.value == "/")
-        if k == "call":
-            fn = node.value
-            if fn not in _SIGNAL_FUNCS:
-                close = difflib.get_close_matches(fn, sorted(_SIGNAL_FUNCS), 1)
-                raise _SyntaxError(f"unknown function {fn!r}; expected one of {', '.join(sorted(_SIGNAL_FUNCS))}"
-                                   + (f" (did you mean {close[0]!r}?)" if close else ""), node.pos)
-            lo, hi = _SIGNAL_FUNCS[fn]
-            if not lo <= len(node.args) <= hi:
-                raise _SyntaxError(f"{fn}() takes {lo}" + (f" to {hi}" if hi != lo else "") + f" argument(s), got "
-                                   f"{len(node.args)}", node.pos)
-            if fn == "meta":
-                for a in node.args:
-                    if a.kind != "name" or a.value not in META_UNITS:
-                        raise _SyntaxError(f"meta() takes meta keys, one of {', '.join(sorted(META_UNITS))}", a.pos)
-                units = {META_UNITS[a.value] for a in node.args}
-                if len(units) > 1:
-                    raise _UnitError(f"meta() keys of different units: {sorted(map(str, units))}")
-                u = units.pop()
-                return None if u is None else parse_unit(u)
-            if fn == "not_diverged":
-                return BOOL
-            if fn == "or_zero" and (node.args[0].kind != "name" or node.args[0].value not in ROW_UNITS):
-                raise _SyntaxError("or_zero(row, like): the first argument is a Trace row", node.args[0].pos)
-            us = [_Loader.signal_unit(a, self_name, sigs, consts, dep) for a in node.args]
-            if fn == "finite":
-                return BOOL
-            if us[0] == BOOL:
-                raise _UnitError(f"{fn}() of a bool signal")
-            if fn == "wrapped" and us[0] not in (None, _ANY, (("rad", 1),)):
-                raise _UnitError(f"wrapped() wraps angles [rad], got {unit_text(us[0])}")
-            t0 = node.args[1] if fn == "running_rms" else None
-            if t0 is not None and (us[1] not in (_ANY, (("s", 1),)) or t0.kind not in ("num", "name")
-                                   or (t0.kind == "name" and t0.value not in consts)):
-                raise _SyntaxError("running_rms(x, t0): t0 is a time, a number or a constant in s", t0.pos)
-            if fn == "run_max":
-                _u_same(us[0], us[1], "run_max(x, floor)")
-            return us[0]
-        raise _SyntaxError("not allowed in a signal definition", node.pos)
 
     def requirement(self, req, i, sfile: SpecFile, seen: set) -> list[Spec]:
         tp = ("requirement", i)
@@ -331,7 +250,7 @@ class _Loader:
         if not isinstance(table, dict) or not table:
             self.fail(tp, "signals", where, "'signals' must be a table { name = \"unit\", ... } of the signals the "
                       "formula reads")
-        signals = {}
+        signals: dict[str, Unit] = {}
         for sname, utext in table.items():
             try:
                 u = parse_unit(utext)
@@ -340,7 +259,8 @@ class _Loader:
             if sname in sfile.signals:
                 want = sfile.signals[sname].unit
             elif sname in ROW_UNITS:
-                want = None if ROW_UNITS[sname] is None else parse_unit(ROW_UNITS[sname])
+                row_unit = ROW_UNITS[sname]
+                want = None if row_unit is None else parse_unit(row_unit)
             else:
                 known = sorted(set(sfile.signals) | set(ROW_UNITS))
                 close = difflib.get_close_matches(sname, known, 3)
@@ -359,7 +279,7 @@ class _Loader:
                 raise _SyntaxError("the formula is a value, not a property: compare it (e.g. x < BOUND) and say "
                                    "when (always[a, b] ...)", node.pos)
             _typecheck(node)
-            used = self.check_formula(node, signals, sfile)
+            used = check_formula(node, signals, sfile)
         except (_SyntaxError, _UnitError) as exc:
             if isinstance(exc, _UnitError):
                 exc = _SyntaxError(str(exc))
@@ -370,109 +290,7 @@ class _Loader:
         return Spec(f"{rid}.{name}", rid, name, title, source, tuple(scen),
                     {k: unit_text(v) for k, v in signals.items()}, formula, tuple(figures), str(sp.get("source", "")),
                     str(sp.get("doc", "")), informational, nonfinite, str(self.path), self.loc.line(tp, "formula"),
-                    node, sfile)
-
-    def check_formula(self, node, signals, sfile: SpecFile) -> set:
-        """Names, functions, units and windows of a formula; returns the signals it reads."""
-        used: set = set()
-
-        def term(n, in_window=False):
-            k = n.kind
-            if k == "num":
-                return _ANY
-            if k == "name":
-                v = n.value
-                if in_window:
-                    if v in BUILTIN_TIMES:
-                        return (("s", 1),)
-                    if v in sfile.constants:
-                        return sfile.constants[v].unit
-                    raise _SyntaxError(f"a window bound is made of constants, numbers, {' and '.join(BUILTIN_TIMES)}; "
-                                       f"{v!r} is not a constant", n.pos)
-                if v in signals:
-                    used.add(v)
-                    return signals[v]
-                if v in sfile.constants:
-                    return sfile.constants[v].unit
-                if v in BUILTIN_TIMES:
-                    raise _SyntaxError(f"{v} (a time of the run) is for windows only (always[0, {v}] ...)", n.pos)
-                if v in sfile.signals or v in ROW_UNITS:
-                    raise _SyntaxError(f"the formula reads {v!r}, which this spec's 'signals' does not list (add "
-                                       f"{v} = \"unit\")", n.pos)
-                known = sorted(set(signals) | set(sfile.constants))
-                close = difflib.get_close_matches(v, known, 3)
-                raise _SyntaxError(f"unknown signal or constant {v!r}" +
-                                   (f" (did you mean {', '.join(close)}?)" if close else
-                                    f"; this spec reads {', '.join(sorted(signals))}"), n.pos)
-            if k == "index":
-                if in_window or n.args[0].kind != "name" or n.args[0].value not in signals:
-                    raise _SyntaxError("x[i] takes a column of a signal the spec reads", n.pos)
-                return term(n.args[0])
-            if k == "call":
-                if in_window or n.value not in _FORMULA_FUNCS:
-                    raise _SyntaxError(f"function {n.value!r} is not available in a formula (only abs(); define a "
-                                       "signal in [signals] for anything else)", n.pos)
-                if len(n.args) != 1:
-                    raise _SyntaxError("abs() takes one argument", n.pos)
-                u = term(n.args[0])
-                if u == BOOL:
-                    raise _UnitError("abs() of a bool signal")
-                return u
-            if k == "neg":
-                u = term(n.args[0], in_window)
-                if u == BOOL:
-                    raise _UnitError("a bool signal in arithmetic")
-                return u
-            if k == "bin":
-                a, b = term(n.args[0], in_window), term(n.args[1], in_window)
-                if BOOL in (a, b):
-                    raise _UnitError(f"a bool signal in '{n.value}' (bool signals are +inf/-inf: test them with > 0)")
-                if in_window and n.value in "*/" and not (a == _ANY or b == _ANY):
-                    raise _UnitError("a window bound multiplies by numbers only")
-                if n.value in "+-":
-                    return _u_same(a, b, f"'{_render(n)}'")
-                return _u_mul(a, b, n.value == "/")
-            raise _SyntaxError("expected a value", n.pos)
-
-        def formula(n):
-            k = n.kind
-            if k == "cmp":
-                a, b = term(n.args[0]), term(n.args[1])
-                if BOOL in (a, b):
-                    other = n.args[1] if a == BOOL else n.args[0]
-                    if not (a == BOOL) ^ (b == BOOL) or other.kind != "num" or other.value != 0.0:
-                        raise _UnitError(f"a bool signal is tested against 0 only (flag > 0: true, flag < 0: false), "
-                                         f"in '{_render(n)}'")
-                    if n.value in ("<=", ">="):
-                        raise _UnitError(f"test a bool signal with a strict comparison (flag > 0), in '{_render(n)}'")
-                else:
-                    _u_same(a, b, f"'{_render(n)}'")
-            elif k in ("not", "and", "or", "implies"):
-                for a in n.args:
-                    formula(a)
-            else:
-                lo, hi, body = n.args
-                if (lo is None) != (hi is None):
-                    raise _SyntaxError("a window has a start and an end", n.pos)
-                if lo is not None:
-                    for w in (lo, hi):
-                        u = term(w, in_window=True)
-                        if u not in (_ANY, (("s", 1),)):
-                            raise _UnitError(f"a window bound is a time in s, got {unit_text(u)} in '{_render(w)}'")
-                    a, b = _const_value(lo, sfile.constants), _const_value(hi, sfile.constants)
-                    if a is not None and a < 0:
-                        raise _SyntaxError(f"window [{_render(lo)}, {_render(hi)}] starts at {a:g} s < 0: windows look "
-                                           "forward from the run's start", lo.pos)
-                    if a is not None and b is not None and a > b:
-                        text = f"[{_render(lo)}, {_render(hi)}]"
-                        vals = f"[{a:g}, {b:g}]"
-                        raise _SyntaxError(f"empty window {text}" + (f" = {vals} s" if vals != text else " s") +
-                                           ": the start is after the end", n.pos)
-                formula(body)
-
-        formula(node)
-        return used
-
+                    node=node, file=sfile)
 
 
 def load_specs(path: str | Path = PAPER_SPECS) -> list[Spec]:

@@ -9,14 +9,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .formula import _Node, _render
-from .units import ROW_UNITS, unit_text
+from .units import ROW_UNITS, Unit, unit_text
 
 
 class SpecError(ValueError):
     """A spec file that cannot be used: ``path``, ``line`` (1-based), ``where`` (the requirement /
     spec / key) and ``message`` (what is wrong and what was expected)."""
 
-    def __init__(self, path, line: int, where: str, message: str):
+    def __init__(self, path: str | Path, line: int, where: str, message: str):
         self.path, self.line, self.where, self.message = str(path), int(line), where, message
         super().__init__(f"{self.path}, line {self.line}: {where}: {message}")
 
@@ -28,7 +28,7 @@ class Constant:
 
     name: str
     value: float
-    unit: tuple
+    unit: Unit
     origin: str
     doc: str = ""
 
@@ -40,7 +40,7 @@ class SignalDef:
 
     name: str
     expr: str
-    unit: object
+    unit: Unit
     doc: str
     components: str | None
     node: _Node = field(repr=False)
@@ -77,10 +77,11 @@ class Spec:
     nonfinite: str = "fail"
     path: str = ""
     line: int = 0
-    node: _Node = field(default=None, repr=False)
-    file: SpecFile = field(default=None, repr=False)
+    #: the parsed formula and the file it was read from (keyword-only: they follow fields with defaults)
+    node: _Node = field(kw_only=True, repr=False)
+    file: SpecFile = field(kw_only=True, repr=False)
 
-    def applies_to(self, scenario) -> bool:
+    def applies_to(self, scenario: str | None) -> bool:
         return "*" in self.scenarios or scenario in self.scenarios
 
     @property

@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,6 +20,9 @@ from .numpy_eval import _Ctx, _flat, _nnf, _np_eval
 from .rtamt_eval import _rtamt_offline
 from .signals import _Absent, _EvalError, _NoSample, _Run
 from .units import AGREEMENT_TOL
+
+if TYPE_CHECKING:
+    from reports.trace import Trace
 
 
 @dataclass
@@ -160,7 +165,7 @@ def _no_sample(res: SpecResult, run: _Run, what: str) -> SpecResult:
     return res
 
 
-def evaluate(spec: Spec, trace, _run: _Run | None = None) -> SpecResult:
+def evaluate(spec: Spec, trace: Trace, _run: _Run | None = None) -> SpecResult:
     """``spec`` on ``trace`` (reports.trace.Trace): rtamt's offline ρ, numpy's ρ and Boolean value,
     the status (see the module docstring), where ρ is attained, the violations."""
     t_start = time.perf_counter()
@@ -230,7 +235,7 @@ def evaluate(spec: Spec, trace, _run: _Run | None = None) -> SpecResult:
         res.seconds = time.perf_counter() - t_start
 
 
-def evaluate_all(specs: list[Spec], trace) -> list[SpecResult]:
+def evaluate_all(specs: list[Spec], trace: Trace) -> list[SpecResult]:
     """Every spec that applies to the trace's scenario (derived signals computed once)."""
     try:
         run = _Run(trace)
@@ -288,7 +293,8 @@ def _worst_key(r: SpecResult):
     return (_SEVERITY.get(r.status, 3), -math.inf if math.isnan(rho) else rho, r.scenario or "", r.spec)
 
 
-def robustness_summary(results: list[SpecResult], task_of=None) -> dict | None:
+def robustness_summary(results: list[SpecResult], task_of: Callable[[SpecResult], str] | None = None
+                       ) -> dict | None:
     """The ``robustness`` field of a requirement's verdict: its worst spec across the runs —
     the worst status first (error, fail, pass), then the smallest ρ (the specs of one requirement
     may differ in unit: ρ is compared as a number, the unit given) — as {value (ρ, null if ±inf

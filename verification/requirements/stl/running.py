@@ -5,6 +5,7 @@ monitor (:func:`rtamt_online`)."""
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -14,8 +15,11 @@ from .rtamt_eval import _rtamt_offline, _rtamt_spec
 from .signals import _EvalError, _NoSample, _Run
 from .units import BOOL
 
+if TYPE_CHECKING:
+    from reports.trace import Trace
 
-def numpy_robustness(spec: Spec, trace) -> float:
+
+def numpy_robustness(spec: Spec, trace: Trace) -> float:
     """ρ of the plain-numpy evaluator alone (NaN if the spec cannot be measured)."""
     try:
         ctx = _Ctx(spec, _Run(trace))
@@ -26,7 +30,7 @@ def numpy_robustness(spec: Spec, trace) -> float:
         return math.nan
 
 
-def rtamt_robustness(spec: Spec, trace) -> float:
+def rtamt_robustness(spec: Spec, trace: Trace) -> float:
     """ρ of rtamt's discrete-time offline monitor alone."""
     try:
         return _rtamt_offline(_Ctx(spec, _Run(trace)))[0]
@@ -34,7 +38,7 @@ def rtamt_robustness(spec: Spec, trace) -> float:
         return math.nan
 
 
-def running_robustness(spec: Spec, trace, _run: _Run | None = None) -> tuple[np.ndarray, np.ndarray]:
+def running_robustness(spec: Spec, trace: Trace, _run: _Run | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(t, ρ_k): ρ of the spec on the run's first k + 1 samples, for every k — what a monitor fed
     sample by sample knows at t_k (samples not yet seen: an ``always`` over them is vacuous, an
     ``eventually`` not yet met, as rtamt's offline semantics; T_END = t_k). For ``always[0, T] φ``
@@ -62,7 +66,7 @@ def running_robustness(spec: Spec, trace, _run: _Run | None = None) -> tuple[np.
     return t, out
 
 
-def running_robustness_all(specs: list[Spec], trace) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def running_robustness_all(specs: list[Spec], trace: Trace) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """(t, {spec id: ρ_k}) for every spec that applies to the trace (one series per spec: the
     specs of one requirement may have different units)."""
     run = _Run(trace)
@@ -103,7 +107,7 @@ def _prefix_series(nnf, ctx: _Ctx) -> np.ndarray:
     return out
 
 
-def rtamt_online(spec: Spec, trace) -> tuple[np.ndarray, np.ndarray]:
+def rtamt_online(spec: Spec, trace: Trace) -> tuple[np.ndarray, np.ndarray]:
     """(t, ρ_k) from rtamt's own online monitor (the formula pastified, fed one sample at a time):
     at t_k rtamt reports the formula's robustness at t_k − H, H = its horizon (the end of its last
     window); it equals the offline ρ at t = H, and for ``always[0, T] φ`` it is the running
@@ -123,7 +127,7 @@ def _series_unit(spec: Spec) -> str:
     return units.pop() if len(units) == 1 else ""
 
 
-def robustness_channels(specs: list[Spec], trace) -> dict[str, tuple[dict, np.ndarray, list[dict]]]:
+def robustness_channels(specs: list[Spec], trace: Trace) -> dict[str, tuple[dict, np.ndarray, list[dict]]]:
     """The running robustness of every spec that applies to the trace, as MCAP JSON channels for
     reports.mcap_writer.write_mcap's ``extra``: {"/robustness/<spec id>": (JSON schema, t [s],
     messages)}; a message is {rho: ρ on the samples up to t (null where ±inf or not measured),

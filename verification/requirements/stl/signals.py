@@ -3,12 +3,17 @@ derived signals of the spec file, cached per run) and the evaluation of signal e
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from verification.requirements.figures import wrapped
 
 from .formula import _render
 from .model import SignalDef, SpecFile
+
+if TYPE_CHECKING:
+    from reports.trace import Trace
 
 
 class _EvalError(Exception):
@@ -32,7 +37,7 @@ class _Run:
     """A Trace prepared for evaluation: times, the sample period, T and T_END, derived signals
     (cached across the specs of one run)."""
 
-    def __init__(self, trace):
+    def __init__(self, trace: Trace):
         self.trace = trace
         self.meta = dict(trace.meta)
         if "t" not in trace.rows:
@@ -103,6 +108,7 @@ class _Run:
 
 
 def _sig_eval(node, run: _Run, sfile: SpecFile, self_name: str):
+    """The value of a signal expression on ``run`` (``self_name``: the signal being defined)."""
     k = node.kind
     if k == "num":
         return np.float64(node.value)
@@ -133,6 +139,11 @@ def _sig_eval(node, run: _Run, sfile: SpecFile, self_name: str):
         except ValueError as exc:
             raise _EvalError(f"{_render(node)}: shapes do not match ({exc})") from None
         return np.where(res, np.inf, -np.inf)
+    return _call_eval(node, run, sfile, self_name)
+
+
+def _call_eval(node, run: _Run, sfile: SpecFile, self_name: str):
+    """A signal function's value (:func:`_sig_eval` of a ``call`` node)."""
     fn = node.value
     if fn == "meta":
         for a in node.args:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import cast
 
 #: the suite's spec files (verification/requirements/specs)
 SPEC_DIR = Path(__file__).resolve().parents[1] / "specs"
@@ -24,6 +25,8 @@ BUILTIN_TIMES = ("T", "T_END")
 _BASE_UNITS = ("kg", "m", "s", "N", "rad")
 BOOL = "bool"
 _ANY = "*"  # a bare number: adopts the unit of what it is added to or compared with
+#: a unit: ((base, exponent), ...) (() dimensionless), BOOL, _ANY or None (unknown: mixed or not stated)
+Unit = tuple[tuple[str, int], ...] | str | None
 
 #: units of the Trace rows (reports.trace.Trace); None: mixed or not stated (declare it)
 ROW_UNITS: dict[str, str | None] = {
@@ -61,7 +64,7 @@ class _UnitError(Exception):
     pass
 
 
-def parse_unit(text: str):
+def parse_unit(text: str) -> tuple[tuple[str, int], ...] | str:
     """A unit string ("m", "N/s", "kg m^2/s", "1", "bool") as a canonical tuple of (base, exponent)
     (or BOOL). Raises _UnitError naming what is wrong."""
     if not isinstance(text, str):
@@ -100,7 +103,8 @@ def parse_unit(text: str):
     return tuple((b, exps[b]) for b in _BASE_UNITS if exps.get(b, 0) != 0)
 
 
-def unit_text(u) -> str:
+def unit_text(u: Unit) -> str:
+    """The unit as text ("N/s", "kg m^2/s", "1", "bool"; "unknown" for None)."""
     if u is None:
         return "unknown"
     if u == BOOL:
@@ -109,8 +113,9 @@ def unit_text(u) -> str:
         return "a bare number"
     if not u:
         return "1"
-    pos = " ".join(b if e == 1 else f"{b}^{e}" for b, e in u if e > 0) or "1"
-    neg = [b if e == -1 else f"{b}^{-e}" for b, e in u if e < 0]
+    dims = cast(tuple[tuple[str, int], ...], u)  # the strings (BOOL, _ANY) returned above
+    pos = " ".join(b if e == 1 else f"{b}^{e}" for b, e in dims if e > 0) or "1"
+    neg = [b if e == -1 else f"{b}^{-e}" for b, e in dims if e < 0]
     return pos + "".join("/" + n for n in neg)
 
 
